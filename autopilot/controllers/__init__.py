@@ -1,0 +1,1 @@
+"""Tracking controllers of section III: feedback linearization, adaptive, fuzzy-gain adaptive."""

@@ -1,0 +1,74 @@
+"""What every controller sees and returns."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+from autopilot.reference import ReferenceSample
+
+
+class GainError(ValueError):
+    """Controller gains that are out of range or fail a design condition."""
+
+
+@dataclass(frozen=True, slots=True)
+class Measurement:
+    """The vehicle state as the autopilot measures it, SI units.
+
+    y (m, east) and psi (rad, clockwise from north) are the tracked outputs; v (m/s) and
+    r (rad/s) the body sway speed and yaw rate; ydot (m/s) the east speed over ground.
+    ydd (m/s^2) and psidd (rad/s^2) are measured accelerations when telemetry carries
+    them, NaN otherwise (feedback linearization does not need them).
+    """
+
+    t: float
+    y: float
+    psi: float
+    v: float
+    r: float
+    ydot: float
+    ydd: float = math.nan
+    psidd: float = math.nan
+
+
+@dataclass(frozen=True, slots=True)
+class Errors:
+    """Tracking errors of eqs (19)-(20) and their rates."""
+
+    e_y: float
+    e_ydot: float
+    e_psi: float
+    e_psidot: float
+
+    @classmethod
+    def of(cls, meas: Measurement, ref: ReferenceSample) -> Errors:
+        return cls(
+            e_y=meas.y - ref.y_d,
+            e_ydot=meas.ydot - ref.ydot_d,
+            e_psi=meas.psi - ref.psi_d,
+            e_psidot=meas.r - ref.psidot_d,
+        )
+
+
+class Controller(Protocol):
+    """A tracking law: (measurement, reference) -> rudder angles (alpha_s, alpha_b), rad."""
+
+    name: str
+
+    def update(self, meas: Measurement, ref: ReferenceSample, dt: float) -> tuple[float, float]:
+        """One control period; dt (s) is the period since the previous call."""
+        ...
+
+    def reset(self) -> None: ...
+
+    def terms(self) -> dict[str, float]:
+        """Internal signals for telemetry, by name (the name becomes the rerun entity)."""
+        ...
+
+
+def check_positive(name: str, value: float) -> float:
+    if not math.isfinite(value) or value <= 0:
+        raise GainError(f"{name} must be a positive finite number, got {value}")
+    return float(value)

@@ -1,0 +1,76 @@
+"""Feedback linearization, section III-A, eqs (12)-(24) as corrected in MODEL.md section 4."""
+
+from __future__ import annotations
+
+import math
+
+from autopilot.controllers.base import Errors, GainError, Measurement, check_positive
+from autopilot.reference import ReferenceSample
+from link.coefficients import Coefficients
+
+COS_PSI_MIN = 1e-3
+"""|cos psi| floor: eq (17) divides by cos psi, singular at psi = +/-90 degrees."""
+
+
+class FeedbackLinearization:
+    """Computed-input law: the nominal model inverted, outer loop (s + lambda)^2.
+
+    ydd = u r cos psi + vdot cos psi - v r sin psi (eq 12) and psidd = rdot (eq 13) with
+    vdot, rdot from eqs (10)-(11). Setting ydd = mu, psidd = nu and solving with B:
+        B u^2 [alpha_s, alpha_b] = [mu sec psi + v r tan psi - u r - a11 u v - a12 u r,
+                                    nu - a21 u v - a22 u r]            (17)-(18)
+        mu = ydd_d - 2 l1 e_ydot - l1^2 e_y                            (21), corrected
+        nu = psidd_d - 2 l2 e_psidot - l2^2 e_psi                      (22), corrected
+    so that with the exact model the errors obey eqs (23)-(24).
+    """
+
+    name = "feedback_linearization"
+
+    def __init__(self, nominal: Coefficients, lambda1: float = 5.0, lambda2: float | None = None,
+                 u: float = 1.0) -> None:
+        self.lambda1 = check_positive("lambda1", lambda1)
+        self.lambda2 = check_positive("lambda2", lambda1 if lambda2 is None else lambda2)
+        self.u = check_positive("cruise speed u", u)
+        self.nominal = nominal
+        a, b = nominal.A(), nominal.B()
+        # Plain floats: about six times faster than 2x2 numpy arithmetic per step (DESIGN.md).
+        self._a11, self._a12, self._a21, self._a22 = (float(x) for x in a.ravel())
+        b11, b12, b21, b22 = (float(x) for x in b.ravel())
+        det = b11 * b22 - b12 * b21
+        if abs(det) < 1e-12:
+            raise GainError("nominal rudder matrix B is singular")
+        self._bi11, self._bi12, self._bi21, self._bi22 = b22 / det, -b12 / det, -b21 / det, b11 / det
+        self.reset()
+
+    def reset(self) -> None:
+        self._mu = self._nu = 0.0
+
+    def __repr__(self) -> str:
+        return f"FeedbackLinearization(lambda1={self.lambda1}, lambda2={self.lambda2}, u={self.u})"
+
+    def outer_loop(self, err: Errors, ref: ReferenceSample) -> tuple[float, float]:
+        """mu, nu of eqs (21)-(22), second derivatives of the reference corrected."""
+        l1, l2 = self.lambda1, self.lambda2
+        mu = ref.ydd_d - 2.0 * l1 * err.e_ydot - l1 * l1 * err.e_y
+        nu = ref.psidd_d - 2.0 * l2 * err.e_psidot - l2 * l2 * err.e_psi
+        return mu, nu
+
+    def invert(self, meas: Measurement, mu: float, nu: float) -> tuple[float, float]:
+        """Eqs (17)-(18): the rudder angles that give ydd = mu, psidd = nu."""
+        u, v, r = self.u, meas.v, meas.r
+        c = math.cos(meas.psi)
+        if abs(c) < COS_PSI_MIN:
+            c = math.copysign(COS_PSI_MIN, c)
+        s = math.sin(meas.psi)
+        vdot_req = (mu + v * r * s) / c - u * r
+        f1 = vdot_req - self._a11 * u * v - self._a12 * u * r
+        f2 = nu - self._a21 * u * v - self._a22 * u * r
+        u2 = u * u
+        return (self._bi11 * f1 + self._bi12 * f2) / u2, (self._bi21 * f1 + self._bi22 * f2) / u2
+
+    def update(self, meas: Measurement, ref: ReferenceSample, dt: float) -> tuple[float, float]:
+        self._mu, self._nu = self.outer_loop(Errors.of(meas, ref), ref)
+        return self.invert(meas, self._mu, self._nu)
+
+    def terms(self) -> dict[str, float]:
+        return {"mu": self._mu, "nu": self._nu}

@@ -1,0 +1,71 @@
+"""Reference trajectories y_d(t), psi_d(t) with analytic first and second derivatives."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+
+class ReferenceError(ValueError):
+    """A reference that cannot be flown as configured."""
+
+
+@dataclass(frozen=True, slots=True)
+class ReferenceSample:
+    """Desired sway position (m) and heading (rad) with their time derivatives."""
+
+    y_d: float
+    ydot_d: float
+    ydd_d: float
+    psi_d: float
+    psidot_d: float
+    psidd_d: float
+
+
+class Reference(Protocol):
+    def __call__(self, t: float) -> ReferenceSample: ...
+
+
+@dataclass(frozen=True, slots=True)
+class SineReference:
+    """y_d = a_y sin(w_y t), psi_d = a_psi sin(w_psi t).
+
+    The paper's task (section IV-B) is a_y = 2 m, w_y = 2 rad/s, a_psi = 1 rad,
+    w_psi = 2 rad/s; MODEL.md section 3 shows it needs rudder angles of order 100 rad.
+    """
+
+    a_y: float = 2.0  # m
+    w_y: float = 2.0  # rad/s
+    a_psi: float = 1.0  # rad
+    w_psi: float = 2.0  # rad/s
+
+    def __post_init__(self) -> None:
+        for name in ("a_y", "w_y", "a_psi", "w_psi"):
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                raise ReferenceError(f"reference {name} must be finite, got {value}")
+        if abs(self.a_psi) >= math.pi / 2:
+            raise ReferenceError(
+                f"heading amplitude a_psi = {self.a_psi} rad reaches +/-pi/2, where the sway "
+                "feedback linearization (division by cos psi) is singular"
+            )
+
+    def __call__(self, t: float) -> ReferenceSample:
+        sy, cy = math.sin(self.w_y * t), math.cos(self.w_y * t)
+        sp, cp = math.sin(self.w_psi * t), math.cos(self.w_psi * t)
+        return ReferenceSample(
+            y_d=self.a_y * sy,
+            ydot_d=self.a_y * self.w_y * cy,
+            ydd_d=-self.a_y * self.w_y**2 * sy,
+            psi_d=self.a_psi * sp,
+            psidot_d=self.a_psi * self.w_psi * cp,
+            psidd_d=-self.a_psi * self.w_psi**2 * sp,
+        )
+
+
+PAPER_REFERENCE = SineReference()
+"""y_d = 2 sin 2t, psi_d = sin 2t (section IV-B)."""
+
+FLYABLE_REFERENCE = SineReference(a_y=0.5, w_y=0.3, a_psi=0.1, w_psi=0.3)
+"""A reference within the authority of +/-0.4 rad rudders (used by the realistic scenario)."""
