@@ -1,0 +1,234 @@
+"""MAVLink 2 codec: typed messages (link.messages) <-> bytes, through pymavlink.
+
+The rest of the system calls only `encode` and `decode`, so a faster path for the few
+per-step messages (ODOMETRY, SET_ACTUATOR_CONTROL_TARGET) can replace the pymavlink
+calls here without touching the controllers, the plant or the processes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+import link  # noqa: F401  (sets MAVLINK20 before pymavlink is imported)
+from link import messages as m
+
+_COV_UNKNOWN = [math.nan] + [0.0] * 20  # first element NaN: "unknown" (ODOMETRY spec); zeros let
+# MAVLink 2 truncate the trailing payload (245 -> 165 bytes)
+MAV_FRAME_LOCAL_NED = 1
+MAV_FRAME_BODY_FRD = 12
+
+
+def _us(time_s: float) -> int:
+    return round(time_s * 1e6)
+
+
+def _ms(time_s: float) -> int:
+    return round(time_s * 1e3) & 0xFFFFFFFF
+
+
+@dataclass(slots=True)
+class CodecStats:
+    decoded: int = 0
+    bad: int = 0  # bad CRC, bad prefix, truncated: MAVLink_bad_data from pymavlink
+    unknown: int = 0  # well-formed, but a message this system does not use
+    lost: int = 0  # gaps in the senders' MAVLink sequence numbers
+    by_type: dict[str, int] = field(default_factory=dict)
+
+
+class PymavlinkCodec:
+    """One per endpoint: owns the MAVLink 2 sequence counter and the parser's buffer."""
+
+    def __init__(self, system: int, component: int) -> None:
+        self.mav = mavlink2.MAVLink(None, srcSystem=system, srcComponent=component)
+        self.mav.robust_parsing = True
+        self.system, self.component = system, component
+        self.stats = CodecStats()
+        self._last_seq: dict[tuple[int, int], int] = {}
+
+    def encode(self, msg: m.Message) -> bytes:
+        return _ENCODERS[type(msg)](msg).pack(self.mav)
+
+    def decode(self, data: bytes) -> list[m.Received]:
+        """Every whole message in one datagram (or stream chunk), via parse_buffer."""
+        try:
+            raw = self.mav.parse_buffer(data) or []
+        except Exception:
+            self.stats.bad += 1
+            return []
+        out: list[m.Received] = []
+        for pm in raw:
+            name = pm.get_type()
+            conv = _DECODERS.get(name)
+            if conv is None:
+                if name == "BAD_DATA":
+                    self.stats.bad += 1
+                else:
+                    self.stats.unknown += 1
+                continue
+            self.stats.decoded += 1
+            self.stats.by_type[name] = self.stats.by_type.get(name, 0) + 1
+            src = (pm.get_srcSystem(), pm.get_srcComponent())
+            self._count_loss(src, pm.get_seq())
+            out.append(m.Received(conv(pm), src[0], src[1], getattr(pm, "time_usec", None)))
+        return out
+
+    def _count_loss(self, src: tuple[int, int], seq: int) -> None:
+        last = self._last_seq.get(src)
+        if last is not None:
+            gap = (seq - last - 1) & 0xFF
+            if gap < 128:  # a larger jump is a reordering or a restarted sender, not loss
+                self.stats.lost += gap
+        self._last_seq[src] = seq
+
+
+def _enc_odometry(o: m.Odometry) -> Any:
+    q = m.yaw_to_quaternion(o.yaw) if o.roll == 0.0 and o.pitch == 0.0 else _euler_q(o)
+    return mavlink2.MAVLink_odometry_message(
+        _us(o.time_s), MAV_FRAME_LOCAL_NED, MAV_FRAME_BODY_FRD, o.x, o.y, o.z, q,
+        o.u, o.v, o.w, o.p, o.q, o.r, _COV_UNKNOWN, _COV_UNKNOWN, 0, 0, 0)
+
+
+def _euler_q(o: m.Odometry) -> tuple[float, float, float, float]:
+    cr, sr = math.cos(o.roll / 2), math.sin(o.roll / 2)
+    cp, sp = math.cos(o.pitch / 2), math.sin(o.pitch / 2)
+    cy, sy = math.cos(o.yaw / 2), math.sin(o.yaw / 2)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+
+
+def _dec_odometry(pm: Any) -> m.Odometry:
+    roll, pitch, yaw = m.quaternion_to_euler(pm.q)
+    return m.Odometry(pm.time_usec * 1e-6, pm.x, pm.y, pm.z, yaw, pm.vx, pm.vy, pm.vz,
+                      pm.yawspeed, roll, pitch, pm.rollspeed, pm.pitchspeed)
+
+
+def _enc_target(a: m.ActuatorTarget) -> Any:
+    stamp = a.time_usec if a.time_usec is not None else _us(a.time_s)
+    controls = list(a.controls) + [0.0] * (8 - len(a.controls))
+    return mavlink2.MAVLink_set_actuator_control_target_message(
+        stamp, 0, a.target_system, a.target_component, controls)
+
+
+def _dec_target(pm: Any) -> m.ActuatorTarget:
+    return m.ActuatorTarget(pm.time_usec * 1e-6, tuple(pm.controls), pm.target_system,
+                            pm.target_component, pm.time_usec)
+
+
+def _enc_heartbeat(h: m.Heartbeat) -> Any:
+    return mavlink2.MAVLink_heartbeat_message(h.type, h.autopilot, h.base_mode, h.custom_mode,
+                                              h.system_status, 3)
+
+
+def _dec_heartbeat(pm: Any) -> m.Heartbeat:
+    return m.Heartbeat(pm.type, pm.autopilot, pm.base_mode, pm.custom_mode, pm.system_status)
+
+
+def _enc_command(c: m.CommandLong) -> Any:
+    return mavlink2.MAVLink_command_long_message(c.target_system, c.target_component, c.command,
+                                                 c.confirmation, *c.params)
+
+
+def _dec_command(pm: Any) -> m.CommandLong:
+    params = (pm.param1, pm.param2, pm.param3, pm.param4, pm.param5, pm.param6, pm.param7)
+    return m.CommandLong(pm.command, params, pm.target_system, pm.target_component, pm.confirmation)
+
+
+def _enc_ack(a: m.CommandAck) -> Any:
+    return mavlink2.MAVLink_command_ack_message(a.command, a.result, 0, 0, a.target_system,
+                                                a.target_component)
+
+
+def _dec_ack(pm: Any) -> m.CommandAck:
+    return m.CommandAck(pm.command, pm.result, pm.target_system, pm.target_component)
+
+
+def _enc_statustext(s: m.StatusText) -> Any:
+    return mavlink2.MAVLink_statustext_message(s.severity, s.text.encode()[:50], 0, 0)
+
+
+def _dec_statustext(pm: Any) -> m.StatusText:
+    text = pm.text if isinstance(pm.text, str) else pm.text.decode(errors="replace")
+    return m.StatusText(pm.severity, text.rstrip("\x00"))
+
+
+def _enc_attitude(a: m.Attitude) -> Any:
+    return mavlink2.MAVLink_attitude_message(_ms(a.time_s), a.roll, a.pitch, a.yaw,
+                                             a.rollspeed, a.pitchspeed, a.yawspeed)
+
+
+def _dec_attitude(pm: Any) -> m.Attitude:
+    return m.Attitude(pm.time_boot_ms * 1e-3, pm.roll, pm.pitch, pm.yaw, pm.rollspeed,
+                      pm.pitchspeed, pm.yawspeed)
+
+
+def _enc_local(p: m.LocalPositionNed) -> Any:
+    return mavlink2.MAVLink_local_position_ned_message(_ms(p.time_s), p.x, p.y, p.z, p.vx, p.vy, p.vz)
+
+
+def _dec_local(pm: Any) -> m.LocalPositionNed:
+    return m.LocalPositionNed(pm.time_boot_ms * 1e-3, pm.x, pm.y, pm.z, pm.vx, pm.vy, pm.vz)
+
+
+def _enc_global(g: m.GlobalPosition) -> Any:
+    hdg = round(math.degrees(g.heading % (2 * math.pi)) * 100) % 36000
+    return mavlink2.MAVLink_global_position_int_message(
+        _ms(g.time_s), round(g.lat_deg * 1e7), round(g.lon_deg * 1e7), round(g.alt_m * 1e3),
+        round(g.relative_alt_m * 1e3), round(g.vx * 100), round(g.vy * 100), round(g.vz * 100), hdg)
+
+
+def _dec_global(pm: Any) -> m.GlobalPosition:
+    return m.GlobalPosition(pm.time_boot_ms * 1e-3, pm.lat * 1e-7, pm.lon * 1e-7, pm.alt * 1e-3,
+                            pm.relative_alt * 1e-3, pm.vx / 100, pm.vy / 100, pm.vz / 100,
+                            math.radians(pm.hdg / 100))
+
+
+def _enc_sys_status(s: m.SysStatus) -> Any:
+    volt = 0xFFFF if math.isnan(s.voltage_v) else round(s.voltage_v * 1000)
+    return mavlink2.MAVLink_sys_status_message(0, 0, 0, round(s.load_percent * 10), volt, -1, -1,
+                                               round(s.drop_rate_comm_percent * 100), s.errors_comm,
+                                               0, 0, 0, 0)
+
+
+def _dec_sys_status(pm: Any) -> m.SysStatus:
+    volt = math.nan if pm.voltage_battery == 0xFFFF else pm.voltage_battery / 1000
+    return m.SysStatus(pm.load / 10, volt, pm.errors_comm, pm.drop_rate_comm / 100)
+
+
+def _enc_servo(s: m.ServoOutputRaw) -> Any:
+    pwm = list(s.pwm_us) + [0] * (8 - len(s.pwm_us))
+    return mavlink2.MAVLink_servo_output_raw_message(_us(s.time_s) & 0xFFFFFFFF, 0, *pwm[:8])
+
+
+def _dec_servo(pm: Any) -> m.ServoOutputRaw:
+    pwm = tuple(getattr(pm, f"servo{i}_raw") for i in range(1, 9))
+    return m.ServoOutputRaw(pm.time_usec * 1e-6, pwm)
+
+
+def _enc_outputs(a: m.ActuatorOutputs) -> Any:
+    values = list(a.outputs) + [0.0] * (32 - len(a.outputs))
+    return mavlink2.MAVLink_actuator_output_status_message(_us(a.time_s), (1 << len(a.outputs)) - 1, values)
+
+
+def _dec_outputs(pm: Any) -> m.ActuatorOutputs:
+    n = int(pm.active).bit_length()
+    return m.ActuatorOutputs(pm.time_usec * 1e-6, tuple(pm.actuator[:n]))
+
+
+_ENCODERS: dict[type, Callable[[Any], Any]] = {
+    m.Odometry: _enc_odometry, m.ActuatorTarget: _enc_target, m.Heartbeat: _enc_heartbeat,
+    m.CommandLong: _enc_command, m.CommandAck: _enc_ack, m.StatusText: _enc_statustext,
+    m.Attitude: _enc_attitude, m.LocalPositionNed: _enc_local, m.GlobalPosition: _enc_global,
+    m.SysStatus: _enc_sys_status, m.ServoOutputRaw: _enc_servo, m.ActuatorOutputs: _enc_outputs,
+}
+_DECODERS: dict[str, Callable[[Any], Any]] = {
+    "ODOMETRY": _dec_odometry, "SET_ACTUATOR_CONTROL_TARGET": _dec_target,
+    "HEARTBEAT": _dec_heartbeat, "COMMAND_LONG": _dec_command, "COMMAND_ACK": _dec_ack,
+    "STATUSTEXT": _dec_statustext, "ATTITUDE": _dec_attitude, "LOCAL_POSITION_NED": _dec_local,
+    "GLOBAL_POSITION_INT": _dec_global, "SYS_STATUS": _dec_sys_status,
+    "SERVO_OUTPUT_RAW": _dec_servo, "ACTUATOR_OUTPUT_STATUS": _dec_outputs,
+}

@@ -1,0 +1,182 @@
+"""Typed MAVLink messages in SI units (seconds, metres, radians), independent of the codec.
+
+Only the messages this system speaks. Times are seconds since the sender's boot; the
+codec converts to the wire's microseconds and milliseconds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+# MAVLink enum values used here (common.xml), named so the rest of the code reads plainly.
+MAV_TYPE_SUBMARINE = 12
+MAV_TYPE_ONBOARD_CONTROLLER = 18
+MAV_AUTOPILOT_GENERIC = 0
+MAV_AUTOPILOT_INVALID = 8
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+MAV_STATE_STANDBY = 3
+MAV_STATE_ACTIVE = 4
+MAV_STATE_CRITICAL = 5
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_DENIED = 2
+MAV_RESULT_UNSUPPORTED = 3
+MAV_SEVERITY_CRITICAL = 2
+MAV_SEVERITY_WARNING = 4
+MAV_SEVERITY_NOTICE = 5
+MAV_SEVERITY_INFO = 6
+
+
+@dataclass(frozen=True, slots=True)
+class Heartbeat:
+    type: int
+    autopilot: int
+    base_mode: int = 0
+    custom_mode: int = 0
+    system_status: int = MAV_STATE_STANDBY
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+
+
+@dataclass(frozen=True, slots=True)
+class Odometry:
+    """ODOMETRY: pose in local NED, velocities and rates in the body frame (FRD)."""
+
+    time_s: float
+    x: float  # m, north
+    y: float  # m, east
+    z: float  # m, down
+    yaw: float  # rad, clockwise from north
+    u: float  # m/s, body forward, over ground
+    v: float  # m/s, body right (sway), over ground
+    w: float  # m/s, body down
+    r: float  # rad/s, yaw rate
+    roll: float = 0.0  # rad
+    pitch: float = 0.0  # rad
+    p: float = 0.0  # rad/s
+    q: float = 0.0  # rad/s
+
+
+@dataclass(frozen=True, slots=True)
+class Attitude:
+    time_s: float
+    roll: float  # rad
+    pitch: float  # rad
+    yaw: float  # rad
+    rollspeed: float  # rad/s
+    pitchspeed: float  # rad/s
+    yawspeed: float  # rad/s
+
+
+@dataclass(frozen=True, slots=True)
+class LocalPositionNed:
+    time_s: float
+    x: float  # m
+    y: float  # m
+    z: float  # m
+    vx: float  # m/s, north
+    vy: float  # m/s, east
+    vz: float  # m/s, down
+
+
+@dataclass(frozen=True, slots=True)
+class GlobalPosition:
+    time_s: float
+    lat_deg: float
+    lon_deg: float
+    alt_m: float  # MSL
+    relative_alt_m: float
+    vx: float  # m/s, north
+    vy: float  # m/s, east
+    vz: float  # m/s, down
+    heading: float  # rad, [0, 2 pi)
+
+
+@dataclass(frozen=True, slots=True)
+class SysStatus:
+    load_percent: float = 0.0
+    voltage_v: float = math.nan
+    errors_comm: int = 0
+    drop_rate_comm_percent: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class ServoOutputRaw:
+    time_s: float
+    pwm_us: tuple[int, ...]  # 8 outputs, microseconds
+
+
+@dataclass(frozen=True, slots=True)
+class ActuatorOutputs:
+    """ACTUATOR_OUTPUT_STATUS: actual normalized actuator positions (same scale as commands)."""
+
+    time_s: float
+    outputs: tuple[float, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class ActuatorTarget:
+    """SET_ACTUATOR_CONTROL_TARGET: normalized controls, group 0; time echoes the state's."""
+
+    time_s: float
+    controls: tuple[float, ...]  # 8 values, nominally in [-1, 1]
+    target_system: int = 1
+    target_component: int = 1
+    time_usec: int | None = None  # the exact wire stamp, kept for lockstep matching
+
+
+@dataclass(frozen=True, slots=True)
+class CommandLong:
+    command: int
+    params: tuple[float, float, float, float, float, float, float]
+    target_system: int = 1
+    target_component: int = 1
+    confirmation: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class CommandAck:
+    command: int
+    result: int
+    target_system: int = 0
+    target_component: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class StatusText:
+    severity: int
+    text: str
+
+
+Message = (
+    Heartbeat | Odometry | Attitude | LocalPositionNed | GlobalPosition | SysStatus | ServoOutputRaw
+    | ActuatorOutputs | ActuatorTarget | CommandLong | CommandAck | StatusText
+)
+
+
+class Received(NamedTuple):
+    """A decoded message with its sender's ids and wire stamp (None where it has none)."""
+
+    msg: Message
+    system: int
+    component: int
+    time_usec: int | None = None
+
+
+def yaw_to_quaternion(yaw: float) -> tuple[float, float, float, float]:
+    """(w, x, y, z) of a pure rotation about the down axis."""
+    return (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))
+
+
+def quaternion_to_euler(q: tuple[float, ...] | list[float]) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) of a unit quaternion (w, x, y, z), aerospace ZYX."""
+    w, x, y, z = q
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw

@@ -1,0 +1,133 @@
+"""Byte transports behind a connection string, in the syntax of pymavlink and MAVProxy.
+
+udpin:HOST:PORT   listen; reply to every peer heard from (telemetry reaches each listener)
+udpout:HOST:PORT  send to HOST:PORT; replies come back to our ephemeral port
+udp:HOST:PORT     the same as udpin (pymavlink's legacy form)
+tcp:HOST:PORT     connect; tcpin:HOST:PORT listen for one client
+serial:DEVICE[:BAUD], or a bare /dev/... path with ,BAUD (MAVProxy's form)
+
+UDP is a socket of our own rather than pymavlink's mavudp: mavudp sets SO_REUSEADDR on
+udpin, so a second process on a port in use binds silently and the two split the traffic;
+here a port in use is an error that says so. TCP and serial go through pymavlink's mavutil.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import os
+import socket
+from typing import Protocol
+
+import link  # noqa: F401  (MAVLINK20 before pymavlink)
+
+MAX_DATAGRAM = 65535
+
+
+class LinkError(OSError):
+    """A connection string that cannot be opened, with the reason in one line."""
+
+
+class Transport(Protocol):
+    def recv(self) -> bytes | None: ...
+    def write(self, data: bytes) -> None: ...
+    def fileno(self) -> int: ...
+    def close(self) -> None: ...
+
+
+def _host_port(url: str, rest: str) -> tuple[str, int]:
+    host, sep, port = rest.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise LinkError(f"bad address in connection string {url!r}: expected HOST:PORT with PORT 0-65535")
+    return host, int(port)
+
+
+class UdpTransport:
+    def __init__(self, url: str, host: str, port: int, listen: bool) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.peers: list[tuple[str, int]] = []
+        try:
+            if listen:
+                self.sock.bind((host, port))
+            else:
+                self.peers.append((socket.gethostbyname(host), port))
+        except OSError as e:
+            self.sock.close()
+            if e.errno == errno.EADDRINUSE:
+                raise LinkError(f"cannot listen on {url!r}: UDP port {port} is already in use") from None
+            raise LinkError(f"cannot open {url!r}: {e.strerror or e}") from None
+        self.sock.setblocking(False)
+        self.listen = listen
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        return self.sock.getsockname()
+
+    def recv(self) -> bytes | None:
+        try:
+            data, addr = self.sock.recvfrom(MAX_DATAGRAM)
+        except (BlockingIOError, ConnectionRefusedError, InterruptedError):
+            return None
+        if self.listen and addr not in self.peers:
+            self.peers.append(addr)
+        return data
+
+    def write(self, data: bytes) -> None:
+        for addr in self.peers:
+            # A peer gone or a full buffer loses this datagram, as UDP may.
+            with contextlib.suppress(BlockingIOError, ConnectionRefusedError):
+                self.sock.sendto(data, addr)
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class MavutilTransport:
+    """TCP and serial through pymavlink's mavutil (its recv/write, our parser)."""
+
+    def __init__(self, url: str, device: str, baud: int = 115200) -> None:
+        from pymavlink import mavutil
+
+        try:
+            self.conn = mavutil.mavlink_connection(device, baud=baud, autoreconnect=False, retries=1)
+        except Exception as e:
+            raise LinkError(f"cannot open {url!r}: {e}") from None
+
+    def recv(self) -> bytes | None:
+        data = self.conn.recv(MAX_DATAGRAM)
+        return bytes(data) if data else None
+
+    def write(self, data: bytes) -> None:
+        self.conn.write(data)
+
+    def fileno(self) -> int:
+        return self.conn.port.fileno() if hasattr(self.conn, "port") else self.conn.fd
+
+    def close(self) -> None:
+        self.conn.close()
+
+
+def open_transport(url: str) -> UdpTransport | MavutilTransport:
+    """A transport from a pymavlink-style connection string; LinkError if it cannot be opened."""
+    scheme, sep, rest = url.partition(":")
+    if url.startswith("/dev/") or scheme == "serial":
+        device = rest if scheme == "serial" else url
+        device, _, baud = device.replace(",", ":").partition(":")
+        if baud and not baud.isdigit():
+            raise LinkError(f"bad baud rate in connection string {url!r}")
+        if not os.path.exists(device):
+            raise LinkError(f"cannot open {url!r}: no serial device {device}")
+        return MavutilTransport(url, device, int(baud or 115200))
+    if sep and scheme in ("udpin", "udp", "udpout"):
+        host, port = _host_port(url, rest)
+        return UdpTransport(url, host, port, listen=scheme != "udpout")
+    if sep and scheme in ("tcp", "tcpin"):
+        _host_port(url, rest)
+        return MavutilTransport(url, url)
+    raise LinkError(
+        f"unknown connection string {url!r}: expected udpin:HOST:PORT, udpout:HOST:PORT, "
+        "tcp:HOST:PORT, tcpin:HOST:PORT or serial:DEVICE[:BAUD]"
+    )

@@ -1,0 +1,46 @@
+"""Timers on the monotonic clock: periodic sends (heartbeat) and a link-loss watch."""
+
+from __future__ import annotations
+
+import math
+
+
+class Periodic:
+    """True once per period; catches up by skipping, never by bursting."""
+
+    def __init__(self, period: float) -> None:
+        self.period = period
+        self._next = -math.inf
+
+    def due(self, now: float) -> bool:
+        if now < self._next:
+            return False
+        self._next = max(self._next + self.period, now)
+        return True
+
+
+class LinkWatch:
+    """Lost when nothing was heard for `timeout` seconds (ArduPilot GCS failsafe style).
+
+    `update` returns "lost" or "regained" on a transition and None otherwise.
+    """
+
+    def __init__(self, timeout: float, now: float) -> None:
+        self.timeout = timeout
+        self.last_heard = now
+        self.is_lost = False
+        self.losses = 0
+
+    def feed(self, now: float) -> None:
+        self.last_heard = now
+
+    def update(self, now: float) -> str | None:
+        silent = now - self.last_heard > self.timeout
+        if silent and not self.is_lost:
+            self.is_lost = True
+            self.losses += 1
+            return "lost"
+        if not silent and self.is_lost:
+            self.is_lost = False
+            return "regained"
+        return None

@@ -1,0 +1,99 @@
+"""The plant: dynamics, current, coefficient drift and rudders, stepped per control period."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from link.coefficients import Coefficients
+from plant_sim.actuators import RudderActuators
+from plant_sim.current import CurrentProcess
+from plant_sim.dynamics import PSI, X_N, Y_E, DynamicsParams, R, V, f
+from plant_sim.integrator import rk4_step
+from plant_sim.params import PlantParams
+
+
+@dataclass(frozen=True, slots=True)
+class PlantState:
+    """What the vehicle knows of itself after a step (SI units, NED, yaw clockwise)."""
+
+    t: float  # s
+    x_n: float  # m
+    y_e: float  # m
+    psi: float  # rad
+    u_g: float  # m/s, surge over ground
+    v_g: float  # m/s, sway over ground
+    r: float  # rad/s
+    v: float  # m/s, sway relative to the water
+    vdot: float  # m/s^2, at the start of the step
+    rdot: float  # rad/s^2
+    ydd: float  # m/s^2, east acceleration over ground (current held)
+    alpha_s: float  # rad, actual stern rudder
+    alpha_b: float  # rad, actual bow rudder
+    vc_n: float  # m/s, current
+    vc_e: float  # m/s
+
+
+class Plant:
+    """x(k+1) from x(k) and a rudder command held over [t_k, t_k + dt] (zero-order hold).
+
+    Within a control period: coefficients (drift) and current are held; the rudders and
+    the state advance over `substeps` RK4 steps.
+    """
+
+    def __init__(self, params: PlantParams) -> None:
+        self.params = params
+        self.rudders = RudderActuators(params.rudders)
+        self.current = CurrentProcess(params.current, params.dt)
+        self.k = 0
+        self.x = [params.x0, params.y0, params.psi0, 0.0, 0.0]
+        self._dyn = self._dynamics_at(0.0)
+
+    @property
+    def t(self) -> float:
+        return self.k * self.params.dt
+
+    def true_coefficients(self, t: float) -> Coefficients:
+        """The plant's coefficients at t, after drift (the truth the controller never sees)."""
+        base = self.params.coefficients
+        factor = self.params.drift.factor(t)
+        return base if factor == 1.0 else base.scaled(factor)
+
+    def _dynamics_at(self, t: float) -> DynamicsParams:
+        p = self.params
+        return DynamicsParams.build(self.true_coefficients(t), p.u, p.drag)
+
+    def state(self) -> PlantState:
+        x, (vc_n, vc_e) = self.x, self.current.velocity_ned()
+        a_s, a_b = self.rudders.angles
+        xdot = f(self.t, x, (a_s, a_b, vc_n, vc_e), self._dyn)
+        psi, v, r = x[PSI], x[V], x[R]
+        c, s = math.cos(psi), math.sin(psi)
+        u = self.params.u
+        # ydd = d/dt (u sin psi + v cos psi): eq (12) with the actual vdot and rdot.
+        ydd = u * r * c + xdot[V] * c - v * r * s
+        return PlantState(
+            t=self.t, x_n=x[X_N], y_e=x[Y_E], psi=psi,
+            u_g=u + vc_n * c + vc_e * s, v_g=v - vc_n * s + vc_e * c, r=r, v=v,
+            vdot=xdot[V], rdot=xdot[R], ydd=ydd, alpha_s=a_s, alpha_b=a_b, vc_n=vc_n, vc_e=vc_e,
+        )
+
+    def step(self, command: tuple[float, float]) -> None:
+        """Advance one control period with the commanded rudder angles (rad)."""
+        p = self.params
+        h = p.dt / p.substeps
+        vc_n, vc_e = self.current.velocity_ned()
+        t = self.t
+        for i in range(p.substeps):
+            a_s, a_b = self.rudders.advance(command, h)
+            self.x = rk4_step(f, t + i * h, self.x, (a_s, a_b, vc_n, vc_e), self._dyn, h)
+        self.k += 1
+        self.current.advance()
+        if p.drift.delta != 0.0:
+            self._dyn = self._dynamics_at(self.t)
+
+    def replace_params(self, **changes: object) -> None:
+        """For tests: a plant with some parameters changed, from the current state."""
+        self.params = dataclasses.replace(self.params, **changes)
+        self._dyn = self._dynamics_at(self.t)
