@@ -180,3 +180,17 @@ def quaternion_to_euler(q: tuple[float, ...] | list[float]) -> tuple[float, floa
     pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
     yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     return roll, pitch, yaw
+
+
+RUDDER_STERN, RUDDER_BOW = 0, 1
+"""Channels of the rudders in SET_ACTUATOR_CONTROL_TARGET.controls and ACTUATOR_OUTPUT_STATUS."""
+
+
+def to_normalized(alpha: float, full_scale: float) -> float:
+    """Rudder angle (rad) to a normalized control: alpha = control * full_scale."""
+    return alpha / full_scale
+
+
+def to_pwm(control: float) -> int:
+    """Normalized control to servo PWM, 1500 +/- 400 us, as SERVO_OUTPUT_RAW reports it."""
+    return round(1500 + 400 * max(-1.0, min(1.0, control)))

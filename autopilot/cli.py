@@ -1,0 +1,135 @@
+"""auv-autopilot: the trajectory-tracking controller as a MAVLink 2 offboard process."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from autopilot.controllers.base import Controller
+from autopilot.controllers.feedback_linearization import FeedbackLinearization
+from autopilot.core import Actuation, AutopilotCore
+from autopilot.loop import ControlLoop, LoopConfig
+from autopilot.reference import FLYABLE_REFERENCE, PAPER_REFERENCE, Reference
+from autopilot.summary import format_summary, tracking_summary, write_summary
+from autopilot.telemetry import Telemetry
+from link.cli import EXIT_OK, OneLineParser, run_main
+from link.coefficients import PAPER, Coefficients
+from link.endpoint import Endpoint
+
+REFERENCES: dict[str, Reference] = {"paper": PAPER_REFERENCE, "flyable": FLYABLE_REFERENCE}
+CONTROLLERS = ("feedback_linearization",)
+
+
+def default_run_dir() -> Path:
+    return Path("logs") / time.strftime("%Y%m%d-%H%M%S")
+
+
+def add_controller_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--controller", choices=CONTROLLERS, default="feedback_linearization")
+    p.add_argument("--lambda1", type=float, default=5.0, help="sway error pole, 1/s (eq 21)")
+    p.add_argument("--lambda2", type=float, default=None, help="yaw error pole, 1/s (eq 22); default lambda1")
+    p.add_argument("--nominal-scale", type=float, default=1.0,
+                   help="the controller's model: every hydrodynamic coefficient of the paper times this")
+    p.add_argument("--reference", choices=sorted(REFERENCES), default="paper")
+    p.add_argument("--full-scale", type=float, default=1000.0,
+                   help="rad per unit normalized rudder command (the vehicle's rudder range)")
+    p.add_argument("--duration", type=float, default=20.0, help="model s")
+    p.add_argument("--dt", type=float, default=1e-3, help="nominal control period, model s")
+    p.add_argument("--transient", type=float, default=2.0, help="model s excluded from the steady metrics")
+
+
+def parser() -> argparse.ArgumentParser:
+    p = OneLineParser(prog="auv-autopilot", description=__doc__)
+    p.add_argument("--connect", default="udpin:0.0.0.0:14540", help="pymavlink connection string")
+    p.add_argument("--system", type=int, default=1)
+    p.add_argument("--component", type=int, default=191, help="191: MAV_COMP_ID_ONBOARD_COMPUTER")
+    add_controller_args(p)
+    p.add_argument("--run-dir", type=Path, default=None, help="default: logs/<date-time>")
+    p.add_argument("--no-recording", action="store_true", help="no .rrd (summary and trace still written)")
+    p.add_argument("--viewer", action="store_true", help="also stream to a spawned rerun viewer")
+    p.add_argument("--viewer-url", default=None, help="also stream to a running viewer (gRPC URL)")
+    p.add_argument("--wait-timeout", type=float, default=30.0, help="wall s for the vehicle's heartbeat")
+    p.add_argument("--telemetry-timeout", type=float, default=5.0, help="wall s of silence that ends the run")
+    return p
+
+
+def nominal_model(scale: float) -> Coefficients:
+    if not math.isfinite(scale) or scale <= 0:
+        raise ValueError(f"--nominal-scale must be positive, got {scale}")
+    return PAPER if scale == 1.0 else PAPER.scaled(scale)
+
+
+def build_controller(args: argparse.Namespace) -> Controller:
+    nominal = nominal_model(args.nominal_scale)
+    return FeedbackLinearization(nominal, lambda1=args.lambda1, lambda2=args.lambda2)
+
+
+def build_core(args: argparse.Namespace) -> AutopilotCore:
+    if not (math.isfinite(args.dt) and args.dt > 0):
+        raise ValueError(f"--dt must be positive, got {args.dt}")
+    if not (math.isfinite(args.full_scale) and args.full_scale > 0):
+        raise ValueError(f"--full-scale must be positive, got {args.full_scale}")
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        raise ValueError(f"--duration must be positive, got {args.duration}")
+    return AutopilotCore(build_controller(args), REFERENCES[args.reference], args.dt)
+
+
+def link_summary(loop: ControlLoop, wall: float) -> dict[str, Any]:
+    h = loop.health
+    intervals = np.array(h.step_intervals) if h.step_intervals else np.zeros(1)
+    return {**loop.link.stats,
+            "mean_step_ms": round(1e3 * float(intervals.mean()), 4),
+            "p99_step_ms": round(1e3 * float(np.percentile(intervals, 99)), 4),
+            "mean_compute_us": round(1e6 * h.compute_s / max(h.steps, 1), 2),
+            "wall_s": round(wall, 3)}
+
+
+def finish(args: argparse.Namespace, run_dir: Path, loop: ControlLoop, wall: float) -> dict[str, Any]:
+    trace = loop.core.trace()
+    np.savez(run_dir / "autopilot_trace.npz", **trace)
+    summary = tracking_summary(trace, args.transient)
+    summary.update(controller=repr(loop.core.controller), wall_s=wall,
+                   steps_per_s=summary["steps"] / wall if wall > 0 else 0.0,
+                   link=link_summary(loop, wall), recording_counts=loop.tel.counts())
+    write_summary(run_dir / "summary.json", summary)
+    return summary
+
+
+def open_telemetry(args: argparse.Namespace, run_dir: Path) -> Telemetry:
+    rrd = None if args.no_recording else run_dir / "autopilot.rrd"
+    tel = Telemetry(rrd, spawn_viewer=args.viewer, connect_url=args.viewer_url,
+                    recording_name=run_dir.name)
+    return tel
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+
+    def body() -> int:
+        core = build_core(args)
+        run_dir = args.run_dir or default_run_dir()
+        run_dir.mkdir(parents=True, exist_ok=True)
+        cfg = LoopConfig(duration=args.duration, wait_timeout=args.wait_timeout,
+                         telemetry_timeout=args.telemetry_timeout)
+        with Endpoint(args.connect, args.system, args.component) as link, \
+                open_telemetry(args, run_dir) as tel:
+            loop = ControlLoop(cfg, core, Actuation(full_scale=args.full_scale), link, tel)
+            start = time.monotonic()
+            try:
+                loop.run()
+            finally:
+                summary = finish(args, run_dir, loop, time.monotonic() - start)
+        print(format_summary(summary))
+        return EXIT_OK
+
+    return run_main("auv-autopilot", body)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,69 @@
+"""One control step with no I/O: telemetry in, rudder command out.
+
+The process loop (autopilot.loop) and the in-process loops of tests and studies call the
+same code, so a trajectory over UDP can be compared with one in memory step for step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from autopilot.controllers.base import Controller, Measurement
+from autopilot.reference import Reference
+from link import messages as m
+
+
+def measurement_from_odometry(od: m.Odometry) -> Measurement:
+    """ODOMETRY carries body-frame velocities over ground: ydot = u sin psi + v cos psi (9)."""
+    psi = od.yaw
+    return Measurement(t=od.time_s, y=od.y, psi=psi, v=od.v, r=od.r,
+                       ydot=od.u * math.sin(psi) + od.v * math.cos(psi))
+
+
+def measurement_from_ned(att: m.Attitude, pos: m.LocalPositionNed) -> Measurement:
+    """ATTITUDE + LOCAL_POSITION_NED (what ArduPilot sends): body sway from NED velocity."""
+    psi = att.yaw
+    v = -pos.vx * math.sin(psi) + pos.vy * math.cos(psi)
+    return Measurement(t=pos.time_s, y=pos.y, psi=psi, v=v, r=att.yawspeed, ydot=pos.vy)
+
+
+TRACE_FIELDS = ("t", "y", "psi", "y_d", "psi_d", "e_y", "e_psi", "alpha_s", "alpha_b")
+
+
+@dataclass(frozen=True, slots=True)
+class Actuation:
+    """Rudder angles (rad) and how they go on the wire (normalized by full_scale)."""
+
+    full_scale: float = 1000.0  # rad per unit normalized command (the vehicle's rudder range)
+    target_system: int = 1
+    target_component: int = 1
+
+    def command(self, stamp_us: int, alpha_s: float, alpha_b: float) -> m.ActuatorTarget:
+        fs = self.full_scale
+        return m.ActuatorTarget(stamp_us * 1e-6, (alpha_s / fs, alpha_b / fs), self.target_system,
+                                self.target_component, stamp_us)
+
+
+class AutopilotCore:
+    """Reference + controller + per-step trace of what was measured and commanded."""
+
+    def __init__(self, controller: Controller, reference: Reference, dt: float) -> None:
+        self.controller, self.reference, self.dt_nominal = controller, reference, dt
+        self.rows: list[tuple[float, ...]] = []
+        self._t_prev: float | None = None
+
+    def step(self, meas: Measurement) -> tuple[float, float]:
+        ref = self.reference(meas.t)
+        dt = self.dt_nominal if self._t_prev is None else meas.t - self._t_prev
+        self._t_prev = meas.t
+        alpha_s, alpha_b = self.controller.update(meas, ref, dt)
+        self.rows.append((meas.t, meas.y, meas.psi, ref.y_d, ref.psi_d, meas.y - ref.y_d,
+                          meas.psi - ref.psi_d, alpha_s, alpha_b))
+        return alpha_s, alpha_b
+
+    def trace(self) -> dict[str, np.ndarray]:
+        data = np.array(self.rows, dtype=float).reshape(-1, len(TRACE_FIELDS))
+        return {name: data[:, i] for i, name in enumerate(TRACE_FIELDS)}
