@@ -66,6 +66,22 @@ def stamp_us(k: int, dt: float) -> int:
     return round(k * dt * 1e6)
 
 
+def odometry_of(s: PlantState, depth: float) -> m.Odometry:
+    """The ODOMETRY a step publishes: NED pose, body-frame velocities over ground."""
+    return m.Odometry(s.t, s.x_n, s.y_e, depth, s.psi, s.u_g, s.v_g, 0.0, s.r)
+
+
+def rudders_from_controls(controls: tuple[float, ...], full_scale: float) -> tuple[float, float] | None:
+    """Normalized controls to rudder angles (rad), alpha = clip(c, -1, 1) full_scale.
+
+    None when a control is not finite: such a command is refused, never applied.
+    """
+    c_s, c_b = controls[m.RUDDER_STERN], controls[m.RUDDER_BOW]
+    if not (math.isfinite(c_s) and math.isfinite(c_b)):
+        return None
+    return (max(-1.0, min(1.0, c_s)) * full_scale, max(-1.0, min(1.0, c_b)) * full_scale)
+
+
 class Trace:
     """Per-step truth of the vehicle, kept for tests and studies (float64)."""
 
@@ -141,20 +157,15 @@ class Vehicle:
         if not self._addressed(tgt.target_system, tgt.target_component):
             return
         self.watch.feed(now)
-        c_s, c_b = tgt.controls[m.RUDDER_STERN], tgt.controls[m.RUDDER_BOW]
-        if not self.armed or not (math.isfinite(c_s) and math.isfinite(c_b)):
+        alpha = rudders_from_controls(tgt.controls, self.full_scale)
+        if not self.armed or alpha is None:
             self.rejected += 1
             return
-        alpha = (self._clip(c_s) * self.full_scale, self._clip(c_b) * self.full_scale)
         if self.cfg.mode == "lockstep":
             if tgt.time_usec == self.awaited:
                 self.arrived = alpha
         else:
             self.command = alpha
-
-    @staticmethod
-    def _clip(control: float) -> float:
-        return max(-1.0, min(1.0, control))
 
     # --- what goes out --------------------------------------------------------------
     def say(self, severity: int, text: str) -> None:
@@ -174,7 +185,7 @@ class Vehicle:
         s = self.plant.state()
         self.trace.add(s)
         if self.cfg.telemetry == "odometry":
-            self.link.send(m.Odometry(s.t, s.x_n, s.y_e, self.cfg.depth, s.psi, s.u_g, s.v_g, 0.0, s.r))
+            self.link.send(odometry_of(s, self.cfg.depth))
         if self.cfg.telemetry == "ardupilot" or self.plant.k % self.secondary_every == 0:
             self._publish_secondary(s)
 
