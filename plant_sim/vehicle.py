@@ -235,8 +235,7 @@ class Vehicle:
                 raise PeerLostError(f"lockstep: no rudder command for step t = {self.plant.t:.6f} s within "
                                f"{self.cfg.lockstep_timeout:g} s; is the autopilot running?")
             if now >= resend:  # a lost datagram: say the state again rather than stall
-                self.publish()
-                self.trace.rows.pop()
+                self.link.send(odometry_of(self.plant.state(), self.cfg.depth))
                 resend = now + 0.25
             self._pump(min(deadline, resend) - now)
         return self.arrived

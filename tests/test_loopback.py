@@ -1,0 +1,76 @@
+"""auv-sim and auv-autopilot as two OS processes over UDP loopback, in lockstep."""
+
+import json
+
+import numpy as np
+import pytest
+
+from autopilot.controllers.feedback_linearization import FeedbackLinearization
+from autopilot.reference import PAPER_REFERENCE
+from link.coefficients import PAPER
+from plant_sim.params import PlantParams
+from tests.inprocess import run_codec
+from tests.procs import run
+from tests.recordings import rrd_row_counts, tlog_counts, tlog_messages
+
+DURATION, DT = 2.0, 1e-3
+STEPS = round(DURATION / DT)
+
+
+@pytest.fixture(scope="module")
+def hil_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("hil")
+    proc = run("autopilot.hil", "--duration", str(DURATION), "--run-dir", str(run_dir), timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    return run_dir, proc
+
+
+def test_summary_printed_and_written(hil_run):
+    run_dir, proc = hil_run
+    assert "e_y   after 2 s" in proc.stdout
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["steps"] == STEPS
+    assert summary["vehicle_steps"] == STEPS + 1
+    assert summary["peak_alpha_s_commanded"] == pytest.approx(86.61, abs=0.01)  # the t = 0 command
+    assert summary["link"]["bad"] == 0 and summary["link"]["lost"] == 0
+
+
+def test_udp_run_equals_in_process_loop_step_for_step(hil_run):
+    run_dir, _ = hil_run
+    core, truth = run_codec(PlantParams(dt=DT), FeedbackLinearization(PAPER, 5.0), PAPER_REFERENCE, STEPS)
+    expected = core.trace()
+    with np.load(run_dir / "autopilot_trace.npz") as got:
+        for name in ("t", "y", "psi", "e_y", "e_psi", "alpha_s", "alpha_b"):
+            # Lockstep is deterministic and both sides use the same codec: bit-identical
+            # up to floating-point tolerance (1e-12 relative).
+            np.testing.assert_allclose(got[name], expected[name], rtol=1e-12, atol=1e-12, err_msg=name)
+    truth = np.array(truth)
+    with np.load(run_dir / "vehicle_trace.npz") as veh:
+        for i, name in enumerate(("t", "x_n", "y_e", "psi", "v", "r")):
+            np.testing.assert_allclose(veh[name], truth[:, i], rtol=1e-12, atol=1e-12, err_msg=name)
+
+
+def test_recording_holds_expected_entities_and_counts(hil_run):
+    run_dir, _ = hil_run
+    counts = rrd_row_counts(run_dir / "autopilot.rrd")
+    for name in ("error/y", "error/psi", "state/y", "reference/y", "state/psi", "reference/psi",
+                 "rudder/stern/commanded", "rudder/bow/commanded"):
+        assert counts[name] == STEPS, name
+    # ACTUATOR_OUTPUT_STATUS at 50 Hz of model time: k = 0, 20, ..., 2000 (the last may
+    # arrive after the loop has stopped listening).
+    assert counts["rudder/stern/actual"] in (STEPS // 20, STEPS // 20 + 1)
+    assert counts["map/actual"] > 0 and counts["map/desired"] > 0
+
+
+def test_tlog_holds_expected_messages(hil_run):
+    run_dir, _ = hil_run
+    counts = tlog_counts(run_dir / "vehicle.tlog")
+    odometry = [m for m in tlog_messages(run_dir / "vehicle.tlog") if m.get_type() == "ODOMETRY"]
+    assert len({m.time_usec for m in odometry}) == STEPS + 1  # a resend repeats a stamp
+    assert counts[("SET_ACTUATOR_CONTROL_TARGET", 191)] == STEPS
+    assert counts[("HEARTBEAT", 1)] >= 1 and counts[("HEARTBEAT", 191)] >= 1
+    assert counts[("COMMAND_ACK", 1)] >= 2  # arm and disarm
+    for kind in ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "SERVO_OUTPUT_RAW",
+                 "ACTUATOR_OUTPUT_STATUS"):
+        assert counts[(kind, 1)] == STEPS // 20 + 1, kind
+    assert counts[("SYS_STATUS", 1)] >= 1
