@@ -136,6 +136,17 @@ class Pair:
         self.out.close()
 
 
+def check_configuration(sim: list[str], args: argparse.Namespace) -> None:
+    """Refuse a bad configuration before any process starts, in one line."""
+    from autopilot.cli import build_core
+
+    build_core(args)
+    proc = subprocess.run([*sim, "--check"], capture_output=True, text=True, timeout=60)
+    if proc.returncode != 0:
+        line = (proc.stderr.strip().splitlines() or ["bad vehicle configuration"])[-1]
+        raise ValueError(line.removeprefix("auv-sim: error: "))
+
+
 def add_vehicle_truth(run_dir: Path) -> dict:
     """Actual rudder peaks from the vehicle's own trace, merged into summary.json."""
     path = run_dir / "summary.json"
@@ -155,8 +166,9 @@ def main(argv: list[str] | None = None) -> int:
 
     def body() -> int:
         run_dir = args.run_dir or Path("logs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
-        run_dir.mkdir(parents=True, exist_ok=True)
         sim, ap = commands(args, run_dir, free_udp_port())
+        check_configuration(sim, args)
+        run_dir.mkdir(parents=True, exist_ok=True)
         pair = Pair(sim, ap, run_dir)
         try:
             codes = pair.wait(args.timeout)

@@ -59,6 +59,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--psi0", type=float, default=30.0, help="deg")
     p.add_argument("--tlog", type=Path, help="write a MAVProxy-format telemetry log here")
     p.add_argument("--trace", type=Path, help="write the per-step truth (.npz) here")
+    p.add_argument("--check", action="store_true", help="validate the configuration and exit")
     return p
 
 
@@ -108,6 +109,8 @@ def main(argv: list[str] | None = None) -> int:
 
     def body() -> int:
         params, cfg = plant_params(args), vehicle_config(args)
+        if args.check:
+            return EXIT_OK
         with Endpoint(args.connect, args.system, args.component, tlog=args.tlog) as link:
             vehicle = Vehicle(cfg, Plant(params), link)
             try:

@@ -14,7 +14,8 @@ def program(module: str, *args: str) -> list[str]:
     return [sys.executable, "-m", module, *args]
 
 
-def run(module: str, *args: str, timeout: float = 120.0, cwd: Path | None = None) -> subprocess.CompletedProcess:
+def run(module: str, *args: str, timeout: float = 120.0,
+        cwd: Path | None = None) -> subprocess.CompletedProcess:
     return subprocess.run(program(module, *args), capture_output=True, text=True, timeout=timeout,
                           cwd=cwd or REPO)
 
