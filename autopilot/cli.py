@@ -56,6 +56,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--viewer-url", default=None, help="also stream to a running viewer (gRPC URL)")
     p.add_argument("--wait-timeout", type=float, default=30.0, help="wall s for the vehicle's heartbeat")
     p.add_argument("--telemetry-timeout", type=float, default=5.0, help="wall s of silence that ends the run")
+    p.add_argument("--progress", type=float, default=None, help="log the model time every this many model s")
     return p
 
 
@@ -116,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
         run_dir = args.run_dir or default_run_dir()
         run_dir.mkdir(parents=True, exist_ok=True)
         cfg = LoopConfig(duration=args.duration, wait_timeout=args.wait_timeout,
-                         telemetry_timeout=args.telemetry_timeout)
+                         telemetry_timeout=args.telemetry_timeout, progress=args.progress)
         with Endpoint(args.connect, args.system, args.component) as link, \
                 open_telemetry(args, run_dir) as tel:
             loop = ControlLoop(cfg, core, Actuation(full_scale=args.full_scale), link, tel)

@@ -4,6 +4,7 @@ disarm at the end. All waits are bounded; silence ends the run with PeerLostErro
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -26,6 +27,7 @@ class LoopConfig:
     telemetry_timeout: float = 5.0  # wall s of telemetry silence that ends the run
     ack_timeout: float = 3.0  # wall s for COMMAND_ACK, over retries
     map_every: int = 20  # steps between path points in the recording
+    progress: float | None = None  # model s between progress lines on stderr
 
 
 @dataclass(slots=True)
@@ -53,6 +55,7 @@ class ControlLoop:
         self._acks: dict[int, int] = {}
         self._last_state_wall: float | None = None
         self.t = 0.0
+        self._next_progress = cfg.progress or 0.0
 
     # --- connection and arming --------------------------------------------------------
     def _send_heartbeat(self, now: float) -> None:
@@ -151,6 +154,13 @@ class ControlLoop:
             self.tel.path_point(meas.t, "map/actual", north, meas.y)
             self.tel.path_point(meas.t, "map/desired", north, row[3])
         self._health_window(now, meas.t)
+        self._progress(meas.t)
+
+    def _progress(self, t: float) -> None:
+        every = self.cfg.progress
+        if every and t >= self._next_progress:
+            log.info("model time %.3f s", t)
+            self._next_progress = (math.floor(t / every) + 1) * every
 
     def _health_window(self, now: float, t: float) -> None:
         h = self.health
