@@ -1,0 +1,416 @@
+"""Adaptive computed-torque law, section III-B, eqs (25)-(45) as corrected in MODEL.md section 5.
+
+Parameterisation, derived again from eqs (10)-(12) (the printed p_i table has typos: p7 reads
+b21 a21 - b21 where b21 a12 + b21 belongs). With w1 = (ydd + v r sin psi) / cos psi,
+eq (12) gives vdot = w1 - u r, and solving eqs (10)-(11) for the rudders:
+
+    [alpha_s, alpha_b] = B^-1 [w1, psidd] / u^2 - B^-1 (A + [[0, 1], [0, 0]]) [v, r] / u
+
+which is linear in eight numbers p = (p1 .. p8) (eqs 25-28):
+
+    alpha_s =  p1 w1 + p2 v + p3 r - p4 psidd
+    alpha_b = -p5 w1 + p6 v + p7 r + p8 psidd
+    p1 = (B^-1)_11 / u^2    p4 = -(B^-1)_12 / u^2    p5 = -(B^-1)_21 / u^2    p8 = (B^-1)_22 / u^2
+    [[p2, p3], [p6, p7]] = -B^-1 (A + [[0, 1], [0, 0]]) / u
+
+At u' = 1 with the paper's coefficients p = (2.187832, 2.742351, -1.846507, 0.262665,
+-3.460838, 5.879728, -1.873880, 0.410136): p5 < 0, p3 < 0, p7 < 0 with these signs.
+"""
+
+from __future__ import annotations
+
+import enum
+import itertools
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from autopilot.controllers.base import Errors, GainError, Measurement, check_positive
+from autopilot.controllers.feedback_linearization import COS_PSI_MIN, FeedbackLinearization
+from autopilot.reference import ReferenceSample
+from link.coefficients import Coefficients
+
+log = logging.getLogger(__name__)
+
+N_PARAMS = 8
+P_NAMES = tuple(f"p_hat/{i}" for i in range(1, N_PARAMS + 1))
+"""Telemetry names of the estimates, the paper's p1 .. p8."""
+
+
+class MissingAccelerationError(ValueError):
+    """The regressor W of eq (31) needs measured accelerations ydd, psidd and got NaN."""
+
+
+class ParameterBoxError(GainError):
+    """A projection box that is empty, excludes its start, or lets H_hat become singular."""
+
+
+class FilterForm(enum.Enum):
+    """The filtered error Y = C X of eq (35), per channel."""
+
+    E_PLUS_PHI_EDOT = "e + phi e'"  # SPR for (s + l)^2 iff phi > 1/(2 l); phi in s
+    EDOT_PLUS_PHI_E = "e' + phi e"  # SPR for (s + l)^2 iff 0 < phi < 2 l; phi in 1/s
+
+
+class UpdateScheme(enum.Enum):
+    """Discretisation of eq (44) over one control period dt (see AdaptiveComputedTorque)."""
+
+    EULER = "euler"
+    SEMI_IMPLICIT = "semi-implicit"
+
+
+# --- parameterisation ---------------------------------------------------------------------------
+
+
+def nominal_parameters(model: Coefficients, u: float = 1.0) -> tuple[float, ...]:
+    """p = (p1 .. p8) of eqs (25)-(26) from B^-1 and B^-1 A of `model` at cruise speed u (m/s)."""
+    check_positive("cruise speed u", u)
+    b_inv = np.linalg.inv(model.B())
+    k = -b_inv @ (model.A() + np.array([[0.0, 1.0], [0.0, 0.0]]))
+    u2 = u * u
+    p = (b_inv[0, 0] / u2, k[0, 0] / u, k[0, 1] / u, -b_inv[0, 1] / u2,
+         -b_inv[1, 0] / u2, k[1, 0] / u, k[1, 1] / u, b_inv[1, 1] / u2)
+    return tuple(float(x) for x in p)
+
+
+def rudders(p: Sequence[float], w1: float, v: float, r: float, psidd: float) -> tuple[float, float]:
+    """alpha = W(., psidd) p, eqs (25)-(26) (plant, p true) or (29)-(30) (control, p_hat)."""
+    return (p[0] * w1 + p[1] * v + p[2] * r - p[3] * psidd,
+            -p[4] * w1 + p[5] * v + p[6] * r + p[7] * psidd)
+
+
+def b_inv_det(p: Sequence[float]) -> float:
+    """det of the estimated B^-1 u^2 = [[p1, -p4], [-p5, p8]]; det(H_hat) = this / cos psi."""
+    return p[0] * p[7] - p[3] * p[4]
+
+
+# --- design check (KYP lemma, eqs 39-42) --------------------------------------------------------
+
+
+def check_spr(lam: float, phi: float, form: FilterForm) -> None:
+    """Refuse a filter Y = C X for which C (sI - A)^-1 b is not strictly positive real.
+
+    Per channel the error dynamics are e'' + 2 l e' + l^2 e = delta (eqs 23-24 plus the
+    mismatch of eq 31), so C (sI - A)^-1 b = (c0 + c1 s) / (s + l)^2 and
+    Re at s = j w is c0 l^2 + (2 l c1 - c0) w^2: positive for all w iff 2 l c1 > c0.
+    """
+    check_positive("lambda", lam)
+    check_positive("phi", phi)
+    if form is FilterForm.E_PLUS_PHI_EDOT and not 2.0 * lam * phi > 1.0:
+        raise GainError(
+            f"Y = e + phi e' with phi = {phi} s is not strictly positive real for (s + {lam})^2: "
+            f"needs phi > 1/(2 lambda) = {1.0 / (2.0 * lam):.6g} s"
+        )
+    if form is FilterForm.EDOT_PLUS_PHI_E and not phi < 2.0 * lam:
+        raise GainError(
+            f"Y = e' + phi e with phi = {phi} 1/s is not strictly positive real for (s + {lam})^2: "
+            f"needs phi < 2 lambda = {2.0 * lam:.6g} 1/s (the paper's phi = 100 is admissible "
+            "only in the form Y = e + phi e')"
+        )
+
+
+def filter_coefficients(phi: float, form: FilterForm) -> tuple[float, float]:
+    """(c0, c1) with Y = c0 e + c1 e' for the given form."""
+    return (1.0, phi) if form is FilterForm.E_PLUS_PHI_EDOT else (phi, 1.0)
+
+
+def kyp_matrices(lam: float, phi: float, form: FilterForm) -> tuple[np.ndarray, np.ndarray]:
+    """P, Q of eqs (41)-(42) for one channel: A^T P + P A = -Q, P b = C^T, both positive definite.
+
+    A = [[0, 1], [-l^2, -2 l]], b = [0, 1], C = [c0, c1]. P b = C^T fixes P's second column;
+    P_11 = 2 l c0 + l^2 c1 is the choice that makes Q diagonal: Q = diag(2 l^2 c0, 2 (2 l c1 - c0)).
+    """
+    check_spr(lam, phi, form)
+    c0, c1 = filter_coefficients(phi, form)
+    p_mat = np.array([[2.0 * lam * c0 + lam * lam * c1, c0], [c0, c1]])
+    q_mat = np.diag([2.0 * lam * lam * c0, 2.0 * (2.0 * lam * c1 - c0)])
+    return p_mat, q_mat
+
+
+@dataclass(frozen=True, slots=True)
+class Design:
+    """The gains of eqs (21)-(22), (35) and (44); validated (SPR) on construction.
+
+    Defaults are the paper's (section IV-C, eqs 47-48): phi1 = phi2 = 100, gamma_i = 0.002,
+    lambda1 = 10, lambda2 = 15, in the admissible form Y = e + phi e'.
+    """
+
+    lambda1: float = 10.0  # 1/s, sway outer loop (s + l1)^2
+    lambda2: float = 15.0  # 1/s, heading outer loop (s + l2)^2
+    phi1: float = 100.0  # s for e + phi e' (1/s for e' + phi e), sway filter
+    phi2: float = 100.0  # heading filter, same units
+    form: FilterForm = FilterForm.E_PLUS_PHI_EDOT
+
+    def __post_init__(self) -> None:
+        check_spr(self.lambda1, self.phi1, self.form)
+        check_spr(self.lambda2, self.phi2, self.form)
+
+    def channel_p(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """(P11, P12, P22) per channel, for V = X^T P X in plain floats."""
+        out = []
+        for lam, phi in ((self.lambda1, self.phi1), (self.lambda2, self.phi2)):
+            p_mat, _ = kyp_matrices(lam, phi, self.form)
+            out.append((float(p_mat[0, 0]), float(p_mat[0, 1]), float(p_mat[1, 1])))
+        return out[0], out[1]
+
+
+def error_lyapunov(design: Design, err: Errors) -> float:
+    """X^T P X of eq (36), X = (e_y, e_y', e_psi, e_psi'): the part a controller can compute."""
+    return _xpx(design.channel_p(), err)
+
+
+def _xpx(pch: tuple[tuple[float, float, float], tuple[float, float, float]], err: Errors) -> float:
+    (a11, a12, a22), (b11, b12, b22) = pch
+    ey, eyd, ep, epd = err.e_y, err.e_ydot, err.e_psi, err.e_psidot
+    return (a11 * ey * ey + 2.0 * a12 * ey * eyd + a22 * eyd * eyd
+            + b11 * ep * ep + 2.0 * b12 * ep * epd + b22 * epd * epd)
+
+
+def lyapunov(p_true: Sequence[float], p_hat: Sequence[float], gamma: Sequence[float],
+             design: Design, err: Errors) -> float:
+    """Full V = X^T P X + p_tilde^T Gamma^-1 p_tilde of eq (36); needs the truth (tests, launcher)."""
+    v = error_lyapunov(design, err)
+    for p, ph, g in zip(p_true, p_hat, gamma, strict=True):
+        v += (p - ph) ** 2 / g
+    return v
+
+
+# --- projection box ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class ParameterBox:
+    """lower_i <= p_hat_i <= upper_i, the convex set the estimates are projected on."""
+
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.lower) != N_PARAMS or len(self.upper) != N_PARAMS:
+            raise ParameterBoxError(f"a box needs {N_PARAMS} lower and upper bounds")
+        for i, (lo, hi) in enumerate(zip(self.lower, self.upper, strict=True), start=1):
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise ParameterBoxError(f"bounds of p{i} must be finite with lower < upper, got [{lo}, {hi}]")
+
+    @classmethod
+    def around(cls, p_nominal: Sequence[float], factor: float = 3.0) -> ParameterBox:
+        """Each p_i between p_nominal_i / factor and p_nominal_i * factor, sign preserved."""
+        if not (math.isfinite(factor) and factor > 1.0):
+            raise ParameterBoxError(f"box factor must be > 1, got {factor}")
+        lower, upper = [], []
+        for i, p in enumerate(p_nominal, start=1):
+            if p == 0.0:
+                raise ParameterBoxError(f"nominal p{i} is zero: a sign-preserving band needs explicit bounds")
+            a, b = p / factor, p * factor
+            lower.append(min(a, b))
+            upper.append(max(a, b))
+        return cls(tuple(lower), tuple(upper))
+
+    def contains(self, p: Sequence[float]) -> bool:
+        return all(lo <= x <= hi for x, lo, hi in zip(p, self.lower, self.upper, strict=True))
+
+    def min_abs_det(self) -> tuple[float, float]:
+        """(min, max) of p1 p8 - p4 p5 over the box: bilinear, so extremes sit at the 16 vertices."""
+        dets = [b_inv_det((p1, 0, 0, p4, p5, 0, 0, p8)) for p1, p4, p5, p8 in itertools.product(
+            *((self.lower[i], self.upper[i]) for i in (0, 3, 4, 7)))]
+        return min(dets), max(dets)
+
+
+# --- the controller ------------------------------------------------------------------------------
+
+
+def _per_channel(name: str, value: float | Sequence[float], n: int) -> tuple[float, ...]:
+    values = (value,) * n if isinstance(value, (int, float)) else tuple(value)
+    if len(values) != n:
+        raise GainError(f"{name} needs {n} values, got {len(values)}")
+    return tuple(check_positive(f"{name}[{i}]", float(x)) for i, x in enumerate(values))
+
+
+class AdaptiveComputedTorque:
+    """Adaptive computed-torque tracking law (Craig, Hsu and Sastry 1987), eqs (25)-(45).
+
+    Control, eqs (29)-(30):  alpha = W(mu, nu) p_hat, w1 = (mu + v r sin psi) / cos psi,
+        mu, nu from the outer loop (21)-(22) of FeedbackLinearization at lambda1, lambda2.
+    Error, eqs (31)-(33):    H_hat (ydd - mu, psidd - nu)^T = W(ydd, psidd) p_tilde,
+        p_tilde = p - p_hat, W at the MEASURED accelerations, and
+        H_hat = [[-p1/cos psi, p4], [p5/cos psi, -p8]]
+    (eq 32 with the first row's sign corrected and sec psi in the first column), so that
+    e'' + 2 l e' + l^2 e = H_hat^-1 W p_tilde per channel.
+    Filtered error, eq (35): Y = e + phi e' per channel (or e' + phi e; see check_spr).
+    Adaptation, eq (44):     p_hat' = Gamma W^T H_hat^-T Y, the printed sign, which with the
+        H_hat above gives V' = -X^T Q X <= 0 for V = X^T P X + p_tilde^T Gamma^-1 p_tilde (45).
+
+    Discretisation of (44) over a period dt (scheme):
+      EULER          p_hat += dt Gamma G^T Y_k, G = H_hat^-1 W.
+      SEMI_IMPLICIT  p_hat += dt Gamma G^T S^-1 Y_k, S = I + dt^2 diag(c1) G Gamma G^T (default).
+                     The update's own effect on the error is taken implicitly: a change dp of the
+                     estimates changes e'' by -G dp (eq 31), hence Y by -dt diag(c1) G dp within
+                     the period; solving dp = dt Gamma G^T (Y_k - dt diag(c1) G dp) gives S. The
+                     rest of Y's motion stays explicit (IMEX). S bounds the loop gain of the fast
+                     parameter/error oscillation (frequency^2 ~ c1 gamma |G|^2, large for phi = 100)
+                     whatever dt, and S -> I as dt -> 0 (eq 44). Measured in tests/test_adaptive.py.
+    Projection: after each step p_hat is clipped to `box` (default ParameterBox.around(p0, 3)).
+    Gamma is diagonal, so clipping is the projection in the Gamma^-1 metric: if the true p is
+    in the box it never increases p_tilde^T Gamma^-1 p_tilde. At the boundary a component
+    stops there while the update pushes outwards, and moves again as soon as it points inwards.
+    The box is refused unless det(B^-1 estimate) = p1 p8 - p4 p5 keeps the nominal's sign and at
+    least det_margin times its magnitude at every vertex (bilinear: the vertices bound it), so
+    H_hat is invertible everywhere in the box (|det H_hat| >= that margin, as |sec psi| >= 1).
+    Anti-windup: with a rudder limit, when either commanded rudder is clipped the plant no longer
+    obeys eq (31) for the applied input, and the error it produces is not a parameter error, so
+    adaptation is frozen for that period (saturated = 1); freeze_when_saturated=False turns it off.
+    Missing accelerations (NaN ydd or psidd): MissingAccelerationError, unless
+    hold_without_acceleration=True, in which case adaptation holds (adapting = 0, logged once)
+    and the law is computed torque with the current estimates.
+    """
+
+    name = "adaptive"
+
+    def __init__(self, nominal: Coefficients, *, lambda1: float = 10.0, lambda2: float = 15.0,
+                 phi: float | Sequence[float] = 100.0, gamma: float | Sequence[float] = 0.002,
+                 form: FilterForm = FilterForm.E_PLUS_PHI_EDOT, u: float = 1.0,
+                 p_hat0: Sequence[float] | None = None, box: ParameterBox | None = None,
+                 det_margin: float = 0.05, rudder_limit: float | None = None,
+                 freeze_when_saturated: bool = True, scheme: UpdateScheme = UpdateScheme.SEMI_IMPLICIT,
+                 hold_without_acceleration: bool = False) -> None:
+        phi1, phi2 = _per_channel("phi", phi, 2)
+        self.design = Design(lambda1, lambda2, phi1, phi2, form)  # refuses non-SPR gains
+        self._fl = FeedbackLinearization(nominal, lambda1, lambda2, u)  # outer loop (21)-(22)
+        self.nominal, self.u, self.scheme = nominal, float(u), scheme
+        self.gamma = _per_channel("gamma", gamma, N_PARAMS)  # diag Gamma of eq (44)
+        self.p_nominal = nominal_parameters(nominal, u)
+        self.p_hat0 = self.p_nominal if p_hat0 is None else tuple(float(x) for x in p_hat0)
+        self.box = ParameterBox.around(self.p_nominal) if box is None else box
+        self._check_box(det_margin)
+        if rudder_limit is not None:
+            check_positive("rudder_limit", rudder_limit)
+        self.rudder_limit = rudder_limit  # rad, None = unbounded
+        self.freeze_when_saturated = freeze_when_saturated
+        self.hold_without_acceleration = hold_without_acceleration
+        self._c = tuple(filter_coefficients(ph, form) for ph in (phi1, phi2))  # (c0, c1) per channel
+        self._pch = self.design.channel_p()
+        self.reset()
+
+    def _check_box(self, det_margin: float) -> None:
+        if not self.box.contains(self.p_hat0):
+            raise ParameterBoxError(f"initial estimates {self.p_hat0} lie outside the projection box")
+        det0 = b_inv_det(self.p_hat0)
+        lo, hi = self.box.min_abs_det()
+        margin = check_positive("det_margin", det_margin) * abs(det0)
+        if not (lo >= margin if det0 > 0 else hi <= -margin):
+            raise ParameterBoxError(
+                f"p1 p8 - p4 p5 ranges over [{lo:.4g}, {hi:.4g}] in the box: H_hat could become singular "
+                f"(need the sign of {det0:.4g} and magnitude >= {margin:.4g})"
+            )
+        self._det_min = margin
+
+    def reset(self) -> None:
+        self.p_hat = list(self.p_hat0)
+        self._mu = self._nu = self._y1 = self._y2 = self._v = 0.0
+        self._saturated = self._adapting = False
+        self._gains: tuple[float, ...] = self.gamma
+        self._warned = False
+
+    def __repr__(self) -> str:
+        d = self.design
+        return (f"{type(self).__name__}(lambda1={d.lambda1}, lambda2={d.lambda2}, phi=({d.phi1}, {d.phi2}), "
+                f"form={d.form.value!r}, gamma={self.gamma}, u={self.u}, rudder_limit={self.rudder_limit}, "
+                f"scheme={self.scheme.value!r})")
+
+    def gains(self, err: Errors) -> tuple[float, ...]:
+        """diag Gamma for this period; fixed here, scheduled by the fuzzy subclass (eq 46)."""
+        return self.gamma
+
+    @property
+    def gamma_current(self) -> tuple[float, ...]:
+        """diag Gamma used at the last update (eq 44 or 46), per parameter p1 .. p8."""
+        return self._gains
+
+    def update(self, meas: Measurement, ref: ReferenceSample, dt: float) -> tuple[float, float]:
+        if not dt >= 0.0:
+            raise ValueError(f"control period dt must be >= 0 s, got {dt}")
+        err = Errors.of(meas, ref)
+        self._mu, self._nu = self._fl.outer_loop(err, ref)  # eqs (21)-(22), corrected
+        c = math.cos(meas.psi)
+        c = math.copysign(COS_PSI_MIN, c) if abs(c) < COS_PSI_MIN else c
+        vrs = meas.v * meas.r * math.sin(meas.psi)
+        alpha_s, alpha_b = rudders(self.p_hat, (self._mu + vrs) / c, meas.v, meas.r, self._nu)  # (29)-(30)
+        alpha_s, alpha_b = self._limit(alpha_s, alpha_b)
+        (c0y, c1y), (c0p, c1p) = self._c
+        self._y1 = c0y * err.e_y + c1y * err.e_ydot  # eq (35)
+        self._y2 = c0p * err.e_psi + c1p * err.e_psidot
+        self._v = _xpx(self._pch, err)  # V of eq (36) without the p_tilde part
+        self._gains = self.gains(err)
+        self._adapting = self._may_adapt(meas)
+        if self._adapting:
+            self._adapt(meas, c, vrs, dt)
+        return alpha_s, alpha_b
+
+    def _limit(self, alpha_s: float, alpha_b: float) -> tuple[float, float]:
+        lim = self.rudder_limit
+        self._saturated = lim is not None and (abs(alpha_s) > lim or abs(alpha_b) > lim)
+        if self._saturated:
+            alpha_s, alpha_b = max(-lim, min(lim, alpha_s)), max(-lim, min(lim, alpha_b))
+        return alpha_s, alpha_b
+
+    def _may_adapt(self, meas: Measurement) -> bool:
+        if self._saturated and self.freeze_when_saturated:
+            return False
+        if math.isnan(meas.ydd) or math.isnan(meas.psidd):
+            if not self.hold_without_acceleration:
+                raise MissingAccelerationError(
+                    f"adaptive law needs measured ydd, psidd (got {meas.ydd}, {meas.psidd} at t = {meas.t})"
+                )
+            if not self._warned:
+                log.warning("no measured accelerations at t = %s: adaptation held", meas.t)
+                self._warned = True
+            return False
+        return True
+
+    def _adapt(self, meas: Measurement, c: float, vrs: float, dt: float) -> None:
+        """One period of eq (44) (or 46) with projection on the box."""
+        p, g = self.p_hat, self._gains
+        det = b_inv_det(p)
+        if abs(det) < self._det_min:  # cannot happen inside a checked box; never invert near-singular
+            return
+        # H_hat^-1 = cos psi / det * [[-p8, -p4], [-p5 / cos psi, -p1 / cos psi]]
+        h11, h12, h21, h22 = -p[7] * c / det, -p[3] * c / det, -p[4] / det, -p[0] / det
+        w1 = (meas.ydd + vrs) / c  # regressor W at measured accelerations, eq (33)
+        wa = (w1, meas.v, meas.r, -meas.psidd)  # row 1 of W (p1..p4), row 2 is (-w1, v, r, psidd)
+        wb = (-w1, meas.v, meas.r, meas.psidd)
+        z1, z2 = self._y1, self._y2
+        if self.scheme is UpdateScheme.SEMI_IMPLICIT:
+            z1, z2 = self._implicit_in_update(h11, h12, h21, h22, wa, wb, g, dt)
+        zeta_a = h11 * z1 + h21 * z2  # H_hat^-T z
+        zeta_b = h12 * z1 + h22 * z2
+        lo, hi = self.box.lower, self.box.upper
+        for i in range(4):
+            p[i] = min(hi[i], max(lo[i], p[i] + dt * g[i] * wa[i] * zeta_a))
+            j = i + 4
+            p[j] = min(hi[j], max(lo[j], p[j] + dt * g[j] * wb[i] * zeta_b))
+
+    def _implicit_in_update(self, h11: float, h12: float, h21: float, h22: float,
+                            wa: tuple[float, ...], wb: tuple[float, ...], g: tuple[float, ...],
+                            dt: float) -> tuple[float, float]:
+        """z = S^-1 Y_k, S = I + dt^2 diag(c1) G Gamma G^T, G Gamma G^T = Hi diag(qa, qb) Hi^T."""
+        (_, c1y), (_, c1p) = self._c
+        qa = sum(g[i] * wa[i] * wa[i] for i in range(4))
+        qb = sum(g[i + 4] * wb[i] * wb[i] for i in range(4))
+        m11 = h11 * h11 * qa + h12 * h12 * qb
+        m12 = h11 * h21 * qa + h12 * h22 * qb
+        m22 = h21 * h21 * qa + h22 * h22 * qb
+        d2 = dt * dt
+        s11, s12, s21, s22 = 1.0 + d2 * c1y * m11, d2 * c1y * m12, d2 * c1p * m12, 1.0 + d2 * c1p * m22
+        det_s = s11 * s22 - s12 * s21  # >= 1: diag(c1) M is similar to a PSD matrix
+        return (s22 * self._y1 - s12 * self._y2) / det_s, (s11 * self._y2 - s21 * self._y1) / det_s
+
+    def terms(self) -> dict[str, float]:
+        """Telemetry. "V" is X^T P X only: the p_tilde part of eq (36) needs the truth (lyapunov())."""
+        out = dict(zip(P_NAMES, self.p_hat, strict=True))
+        out.update({f"gamma/{i}": g for i, g in enumerate(self._gains, start=1)})
+        out.update({"mu": self._mu, "nu": self._nu, "Y/y": self._y1, "Y/psi": self._y2, "V": self._v,
+                    "saturated": float(self._saturated), "adapting": float(self._adapting)})
+        return out
