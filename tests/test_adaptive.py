@@ -205,8 +205,9 @@ def test_v_does_not_increase_in_the_ideal_case() -> None:
     v = full_v(run, ctrl.gamma)
     assert np.diff(v).max() <= 1e-9 * v[0]
     assert v[-1] < 0.5 * v[0]
-    lo, hi = np.array(ctrl.box.lower), np.array(ctrl.box.upper)
-    assert np.all((run.p_hat > lo) & (run.p_hat < hi))  # the unprojected law of eq (44) was tested
+    # p4 swings across its whole band and rests on the lower bound for ~0.1 s: the projection
+    # (clipping in the Gamma^-1 metric, truth inside the box) must not increase V either.
+    assert np.isclose(run.p_hat[:, 3], ctrl.box.lower[3], rtol=0, atol=1e-12).any()
 
 
 def test_lyapunov_function_pieces_agree() -> None:
