@@ -252,7 +252,11 @@ class AdaptiveComputedTorque:
                      rest of Y's motion stays explicit (IMEX). S bounds the loop gain of the fast
                      parameter/error oscillation (frequency^2 ~ c1 gamma |G|^2, large for phi = 100)
                      whatever dt, and S -> I as dt -> 0 (eq 44). Measured in tests/test_adaptive.py.
-    Projection: after each step p_hat is clipped to `box` (default ParameterBox.around(p0, 3)).
+    Eq (44) is driven by the tracking error, not by p_tilde: from a nonzero initial error the
+    estimates move even when they start at the truth (by up to sqrt(gamma V(0)) per component).
+
+    Projection: after each step p_hat is clipped to `box` (default: each p_i within a factor 3
+    of the nominal p, sign preserved, ParameterBox.around).
     Gamma is diagonal, so clipping is the projection in the Gamma^-1 metric: if the true p is
     in the box it never increases p_tilde^T Gamma^-1 p_tilde. At the boundary a component
     stops there while the update pushes outwards, and moves again as soon as it points inwards.
@@ -265,6 +269,10 @@ class AdaptiveComputedTorque:
     Missing accelerations (NaN ydd or psidd): MissingAccelerationError, unless
     hold_without_acceleration=True, in which case adaptation holds (adapting = 0, logged once)
     and the law is computed torque with the current estimates.
+
+    Arguments: lambda1, lambda2 (1/s), phi (s, per channel or one for both), gamma (diag Gamma,
+    one or eight values), u (m/s, cruise speed), p_hat0 (default: nominal p), det_margin (fraction
+    of the nominal |p1 p8 - p4 p5|), rudder_limit (rad, None = unbounded).
     """
 
     name = "adaptive"
