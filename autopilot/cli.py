@@ -11,19 +11,26 @@ from typing import Any
 
 import numpy as np
 
-from autopilot.controllers.base import Controller
-from autopilot.controllers.feedback_linearization import FeedbackLinearization
+from autopilot.config import (
+    ALIASES,
+    CONTROLLERS,
+    FILTER_FORMS,
+    RULE_BASES,
+    ControllerSettings,
+    build_controller,
+)
 from autopilot.core import Actuation, AutopilotCore
+from autopilot.estimation import AccelerationEstimator
 from autopilot.loop import ControlLoop, LoopConfig
 from autopilot.reference import FLYABLE_REFERENCE, PAPER_REFERENCE, Reference
 from autopilot.summary import format_summary, tracking_summary, write_summary
 from autopilot.telemetry import Telemetry
 from link.cli import EXIT_OK, OneLineParser, run_main
-from link.coefficients import PAPER, Coefficients
 from link.endpoint import Endpoint
 
 REFERENCES: dict[str, Reference] = {"paper": PAPER_REFERENCE, "flyable": FLYABLE_REFERENCE}
-CONTROLLERS = ("feedback_linearization",)
+SETTINGS_FLAGS = ("controller", "lambda1", "lambda2", "phi", "gamma", "filter_form", "rule_base",
+                  "nominal_scale", "accel_tau")
 
 
 def default_run_dir() -> Path:
@@ -31,11 +38,18 @@ def default_run_dir() -> Path:
 
 
 def add_controller_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--controller", choices=CONTROLLERS, default="feedback_linearization")
-    p.add_argument("--lambda1", type=float, default=5.0, help="sway error pole, 1/s (eq 21)")
-    p.add_argument("--lambda2", type=float, default=None, help="yaw error pole, 1/s (eq 22); default lambda1")
-    p.add_argument("--nominal-scale", type=float, default=1.0,
+    g = p.add_argument_group("controller (defaults: the paper's gains; flags override --config)")
+    g.add_argument("--config", type=Path, help="JSON object of the settings below, e.g. {\"phi\": 50}")
+    g.add_argument("--controller", choices=CONTROLLERS + tuple(ALIASES))
+    g.add_argument("--lambda1", type=float, help="sway error pole, 1/s (eq 21); FL 5, adaptive 10")
+    g.add_argument("--lambda2", type=float, help="yaw error pole, 1/s (eq 22); FL lambda1, adaptive 15")
+    g.add_argument("--phi", type=float, help="filtered error Y = e + phi e' (eq 35); 100")
+    g.add_argument("--gamma", type=float, help="adaptation gain gamma_i (eq 44); 0.002")
+    g.add_argument("--filter-form", choices=sorted(FILTER_FORMS))
+    g.add_argument("--rule-base", choices=sorted(RULE_BASES), help="fuzzy gain rules (eq 46)")
+    g.add_argument("--nominal-scale", type=float,
                    help="the controller's model: every hydrodynamic coefficient of the paper times this")
+    g.add_argument("--accel-tau", type=float, help="s, low-pass of the acceleration estimate; 0")
     p.add_argument("--reference", choices=sorted(REFERENCES), default="paper")
     p.add_argument("--full-scale", type=float, default=1000.0,
                    help="rad per unit normalized rudder command (the vehicle's rudder range)")
@@ -60,25 +74,22 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def nominal_model(scale: float) -> Coefficients:
-    if not math.isfinite(scale) or scale <= 0:
-        raise ValueError(f"--nominal-scale must be positive, got {scale}")
-    return PAPER if scale == 1.0 else PAPER.scaled(scale)
-
-
-def build_controller(args: argparse.Namespace) -> Controller:
-    nominal = nominal_model(args.nominal_scale)
-    return FeedbackLinearization(nominal, lambda1=args.lambda1, lambda2=args.lambda2)
+def settings_from(args: argparse.Namespace) -> ControllerSettings:
+    given = {k: getattr(args, k) for k in SETTINGS_FLAGS if getattr(args, k) is not None}
+    if args.config is not None:
+        return ControllerSettings.from_file(args.config, **given)
+    return ControllerSettings.from_mapping(given, source="flags")
 
 
 def build_core(args: argparse.Namespace) -> AutopilotCore:
-    if not (math.isfinite(args.dt) and args.dt > 0):
-        raise ValueError(f"--dt must be positive, got {args.dt}")
-    if not (math.isfinite(args.full_scale) and args.full_scale > 0):
-        raise ValueError(f"--full-scale must be positive, got {args.full_scale}")
-    if not (math.isfinite(args.duration) and args.duration > 0):
-        raise ValueError(f"--duration must be positive, got {args.duration}")
-    return AutopilotCore(build_controller(args), REFERENCES[args.reference], args.dt)
+    for name in ("dt", "full_scale", "duration"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"--{name.replace('_', '-')} must be positive, got {value}")
+    settings = settings_from(args)
+    controller = build_controller(settings, rudder_limit=args.full_scale)
+    estimator = AccelerationEstimator(settings.accel_tau) if settings.needs_accelerations else None
+    return AutopilotCore(controller, REFERENCES[args.reference], args.dt, estimator)
 
 
 def link_summary(loop: ControlLoop, wall: float) -> dict[str, Any]:
@@ -97,7 +108,8 @@ def finish(args: argparse.Namespace, run_dir: Path, loop: ControlLoop, wall: flo
     summary = tracking_summary(trace, args.transient)
     summary.update(controller=repr(loop.core.controller), wall_s=wall,
                    steps_per_s=summary["steps"] / wall if wall > 0 else 0.0,
-                   link=link_summary(loop, wall), recording_counts=loop.tel.counts())
+                   link=link_summary(loop, wall), recording_counts=loop.tel.counts(),
+                   final_terms=loop.core.controller.terms())
     write_summary(run_dir / "summary.json", summary)
     return summary
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from autopilot.controllers.base import Controller, Measurement
+from autopilot.estimation import AccelerationEstimator
 from autopilot.reference import Reference
 from link import messages as m
 
@@ -50,8 +51,10 @@ class Actuation:
 class AutopilotCore:
     """Reference + controller + per-step trace of what was measured and commanded."""
 
-    def __init__(self, controller: Controller, reference: Reference, dt: float) -> None:
+    def __init__(self, controller: Controller, reference: Reference, dt: float,
+                 estimator: AccelerationEstimator | None = None) -> None:
         self.controller, self.reference, self.dt_nominal = controller, reference, dt
+        self.estimator = estimator  # ydd, psidd for the adaptive laws' regressor
         self.rows: list[tuple[float, ...]] = []
         self._t_prev: float | None = None
 
@@ -59,6 +62,8 @@ class AutopilotCore:
         ref = self.reference(meas.t)
         dt = self.dt_nominal if self._t_prev is None else meas.t - self._t_prev
         self._t_prev = meas.t
+        if self.estimator is not None:
+            meas = self.estimator(meas, dt)
         alpha_s, alpha_b = self.controller.update(meas, ref, dt)
         self.rows.append((meas.t, meas.y, meas.psi, ref.y_d, ref.psi_d, meas.y - ref.y_d,
                           meas.psi - ref.psi_d, alpha_s, alpha_b))

@@ -29,8 +29,8 @@ STOP_GRACE_S = 5.0  # wall s a child has to finish its recordings after SIGTERM
 SIM_FLAGS = ("mode", "speed", "dt", "substeps", "rudders", "rudder_limit", "rudder_rate", "rudder_lag",
              "current_speed", "current_direction", "current_sigma", "seed", "drift", "drift_time",
              "telemetry", "lockstep_timeout", "failsafe_timeout")
-AUTOPILOT_FLAGS = ("controller", "lambda1", "lambda2", "nominal_scale", "reference", "full_scale",
-                   "duration", "dt", "transient")
+AUTOPILOT_FLAGS = ("config", "controller", "lambda1", "lambda2", "phi", "gamma", "filter_form", "rule_base",
+                   "nominal_scale", "accel_tau", "reference", "full_scale", "duration", "dt", "transient")
 
 
 def parser() -> argparse.ArgumentParser:
