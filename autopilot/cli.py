@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 import time
@@ -71,7 +72,22 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--wait-timeout", type=float, default=30.0, help="wall s for the vehicle's heartbeat")
     p.add_argument("--telemetry-timeout", type=float, default=5.0, help="wall s of silence that ends the run")
     p.add_argument("--progress", type=float, default=None, help="log the model time every this many model s")
+    p.add_argument("--truth", type=Path, default=None,
+                   help="JSON of true parameter series from a launcher, for the recording only "
+                        "(the controller never sees it)")
     return p
+
+
+def log_truth(tel: Telemetry, path: Path) -> None:
+    """{"t": [...], "p_true/1": [...], ...}: drawn beside the estimates, nothing else."""
+    try:
+        data = json.loads(path.read_text())
+        times = [float(t) for t in data.pop("t")]
+        series = {name: [float(x) for x in values] for name, values in data.items()}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
+        raise ValueError(f"cannot read --truth {path}: {e}") from None
+    for i, t in enumerate(times):
+        tel.scalars(t, {name: values[i] for name, values in series.items()})
 
 
 def settings_from(args: argparse.Namespace) -> ControllerSettings:
@@ -132,6 +148,8 @@ def main(argv: list[str] | None = None) -> int:
                          telemetry_timeout=args.telemetry_timeout, progress=args.progress)
         with Endpoint(args.connect, args.system, args.component) as link, \
                 open_telemetry(args, run_dir) as tel:
+            if args.truth is not None:
+                log_truth(tel, args.truth)
             loop = ControlLoop(cfg, core, Actuation(full_scale=args.full_scale), link, tel)
             start = time.monotonic()
             try:

@@ -90,7 +90,22 @@ def commands(args: argparse.Namespace, run_dir: Path, port: int) -> tuple[list[s
         ap.append("--viewer")
     if args.no_recording:
         ap.append("--no-recording")
+    if (args.controller or "") in ("adaptive", "fuzzy_adaptive", "fuzzy"):
+        ap += ["--truth", str(run_dir / "truth.json")]
     return sim, ap
+
+
+def write_truth(args: argparse.Namespace, run_dir: Path) -> None:
+    """The plant's true p_1..p_8 over time (drift included), for the recording only."""
+    from autopilot.controllers.adaptive import nominal_parameters
+    from link.coefficients import PAPER
+    from plant_sim.params import Drift
+
+    drift = Drift(delta=args.drift or 0.0, ramp_time=args.drift_time or 10.0)
+    times = [0.1 * k for k in range(int(args.duration * 10) + 1)]
+    rows = [nominal_parameters(PAPER.scaled(drift.factor(t)) if drift.delta else PAPER) for t in times]
+    truth = {"t": times, **{f"p_true/{i + 1}": [r[i] for r in rows] for i in range(len(rows[0]))}}
+    (run_dir / "truth.json").write_text(json.dumps(truth))
 
 
 class Pair:
@@ -169,6 +184,8 @@ def main(argv: list[str] | None = None) -> int:
         sim, ap = commands(args, run_dir, free_udp_port())
         check_configuration(sim, args)
         run_dir.mkdir(parents=True, exist_ok=True)
+        if "--truth" in ap:
+            write_truth(args, run_dir)
         pair = Pair(sim, ap, run_dir)
         try:
             codes = pair.wait(args.timeout)
