@@ -64,8 +64,38 @@ class SineReference:
         )
 
 
+@dataclass(frozen=True, slots=True)
+class AlignedSineReference:
+    """y_d = a_y sin(w_y t) with the heading along the path, psi_d = atan(ydot_d / u).
+
+    The vehicle then points where it goes and needs little sway; unlike the paper's
+    independent y and psi references, this one is within reach of +/-0.4 rad rudders.
+    """
+
+    a_y: float = 1.0  # m
+    w_y: float = 0.3  # rad/s
+    u: float = 1.0  # m/s, cruise speed
+
+    def __post_init__(self) -> None:
+        for name in ("a_y", "w_y", "u"):
+            if not math.isfinite(getattr(self, name)):
+                raise ReferenceError(f"reference {name} must be finite")
+        if self.u <= 0:
+            raise ReferenceError(f"cruise speed u must be positive, got {self.u}")
+
+    def __call__(self, t: float) -> ReferenceSample:
+        a, w, u = self.a_y, self.w_y, self.u
+        s, c = math.sin(w * t), math.cos(w * t)
+        g, g1, g2 = a * w * c / u, -a * w * w * s / u, -a * w**3 * c / u  # g = ydot_d / u
+        k = 1.0 + g * g
+        return ReferenceSample(
+            y_d=a * s, ydot_d=a * w * c, ydd_d=-a * w * w * s,
+            psi_d=math.atan(g), psidot_d=g1 / k, psidd_d=g2 / k - 2.0 * g * g1 * g1 / (k * k),
+        )
+
+
 PAPER_REFERENCE = SineReference()
 """y_d = 2 sin 2t, psi_d = sin 2t (section IV-B)."""
 
-FLYABLE_REFERENCE = SineReference(a_y=0.5, w_y=0.3, a_psi=0.1, w_psi=0.3)
+FLYABLE_REFERENCE = AlignedSineReference(a_y=1.0, w_y=0.3)
 """A reference within the authority of +/-0.4 rad rudders (used by the realistic scenario)."""
