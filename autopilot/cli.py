@@ -105,7 +105,8 @@ def build_core(args: argparse.Namespace) -> AutopilotCore:
     settings = settings_from(args)
     controller = build_controller(settings, rudder_limit=args.full_scale)
     estimator = AccelerationEstimator(settings.accel_tau) if settings.needs_accelerations else None
-    return AutopilotCore(controller, REFERENCES[args.reference], args.dt, estimator)
+    return AutopilotCore(controller, REFERENCES[args.reference], args.dt, estimator,
+                         rudder_limit=args.full_scale)
 
 
 def link_summary(loop: ControlLoop, wall: float) -> dict[str, Any]:

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from autopilot.controllers.base import Controller, Measurement
+from autopilot.controllers.base import Controller, Measurement, saturate
 from autopilot.estimation import AccelerationEstimator
 from autopilot.reference import Reference
 from link import messages as m
@@ -52,9 +52,11 @@ class AutopilotCore:
     """Reference + controller + per-step trace of what was measured and commanded."""
 
     def __init__(self, controller: Controller, reference: Reference, dt: float,
-                 estimator: AccelerationEstimator | None = None) -> None:
+                 estimator: AccelerationEstimator | None = None, rudder_limit: float | None = None) -> None:
         self.controller, self.reference, self.dt_nominal = controller, reference, dt
         self.estimator = estimator  # ydd, psidd for the adaptive laws' regressor
+        self.rudder_limit = rudder_limit  # rad; commands beyond are scaled down (base.saturate)
+        self.saturated = False
         self.rows: list[tuple[float, ...]] = []
         self._t_prev: float | None = None
 
@@ -65,6 +67,7 @@ class AutopilotCore:
         if self.estimator is not None:
             meas = self.estimator(meas, dt)
         alpha_s, alpha_b = self.controller.update(meas, ref, dt)
+        alpha_s, alpha_b, self.saturated = saturate(alpha_s, alpha_b, self.rudder_limit)
         self.rows.append((meas.t, meas.y, meas.psi, ref.y_d, ref.psi_d, meas.y - ref.y_d,
                           meas.psi - ref.psi_d, alpha_s, alpha_b))
         return alpha_s, alpha_b

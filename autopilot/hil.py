@@ -27,7 +27,8 @@ from link.cli import EXIT_LINK, EXIT_OK, Interrupted, OneLineParser, run_main
 STOP_GRACE_S = 5.0  # wall s a child has to finish its recordings after SIGTERM
 
 SIM_FLAGS = ("mode", "speed", "dt", "substeps", "rudders", "rudder_limit", "rudder_rate", "rudder_lag",
-             "current_speed", "current_direction", "current_sigma", "seed", "drift", "drift_time",
+             "current_speed", "current_direction", "current_sigma", "current_max", "seed", "drift",
+             "drift_time",
              "telemetry", "lockstep_timeout", "failsafe_timeout")
 AUTOPILOT_FLAGS = ("config", "controller", "lambda1", "lambda2", "phi", "gamma", "filter_form", "rule_base",
                    "nominal_scale", "accel_tau", "reference", "full_scale", "duration", "dt", "transient")
@@ -47,6 +48,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--current-speed", type=float)
     p.add_argument("--current-direction", type=float)
     p.add_argument("--current-sigma", type=float)
+    p.add_argument("--current-max", type=float)
     p.add_argument("--seed", type=int)
     p.add_argument("--drift", type=float)
     p.add_argument("--drift-time", type=float)

@@ -1,8 +1,7 @@
-"""In-process closed loops for tests: the plant and the autopilot's core in one process.
+"""In-process closed loop for tests that feeds the controller the plant's exact float64 state.
 
-`run_exact` feeds the controller the plant's float64 state. `run_codec` passes every
-ODOMETRY and SET_ACTUATOR_CONTROL_TARGET through the same MAVLink 2 codec as the wire
-(float32 fields included), so it must agree with a two-process UDP run step for step.
+(The loop through the wire codec, which must equal a UDP run step for step, is the study's
+`autopilot.study.run_in_process`.)
 """
 
 from __future__ import annotations
@@ -10,12 +9,10 @@ from __future__ import annotations
 import math
 
 from autopilot.controllers.base import Controller, Measurement
-from autopilot.core import Actuation, AutopilotCore, measurement_from_odometry
+from autopilot.core import AutopilotCore
 from autopilot.reference import Reference
-from link.codec import PymavlinkCodec
 from plant_sim.params import PlantParams
 from plant_sim.plant import Plant
-from plant_sim.vehicle import odometry_of, rudders_from_controls, stamp_us
 
 
 def exact_measurement(plant: Plant) -> Measurement:
@@ -31,24 +28,3 @@ def run_exact(params: PlantParams, controller: Controller, reference: Reference,
     for _ in range(steps):
         plant.step(core.step(exact_measurement(plant)))
     return core, plant
-
-
-def run_codec(params: PlantParams, controller: Controller, reference: Reference, steps: int,
-              depth: float = 5.0) -> tuple[AutopilotCore, list[tuple[float, ...]]]:
-    plant = Plant(params)
-    core = AutopilotCore(controller, reference, params.dt)
-    act = Actuation(full_scale=params.rudders.full_scale)
-    vehicle, autopilot = PymavlinkCodec(1, 1), PymavlinkCodec(1, 191)
-    truth = []
-    for _ in range(steps):
-        s = plant.state()
-        truth.append((s.t, s.x_n, s.y_e, s.psi, s.v, s.r))
-        od = autopilot.decode(vehicle.encode(odometry_of(s, depth)))[0].msg
-        alpha = core.step(measurement_from_odometry(od))
-        cmd = vehicle.decode(autopilot.encode(act.command(stamp_us(plant.k, params.dt), *alpha)))[0].msg
-        applied = rudders_from_controls(cmd.controls, params.rudders.full_scale)
-        assert applied is not None
-        plant.step(applied)
-    s = plant.state()
-    truth.append((s.t, s.x_n, s.y_e, s.psi, s.v, s.r))
-    return core, truth

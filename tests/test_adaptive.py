@@ -349,7 +349,7 @@ def test_adaptation_freezes_while_the_rudders_saturate() -> None:
 
 def test_adaptation_runs_between_saturations_on_a_flyable_task() -> None:
     # SLOW_SWAY needs at most 0.09 / 0.18 rad (stern / bow) with the exact model and FL at
-    # lambda 10, 15 (FLYABLE_REFERENCE needs 0.51 / 1.1 rad, beyond a 0.4 rad limit). A 1 cm
+    # lambda 10, 15 (a heading held apart from the path would need more than 0.4 rad). A 1 cm
     # initial offset saturates the rudders for the first 0.6 s, then they recover authority.
     ref0 = SLOW_SWAY(0.0)
     ctrl = AdaptiveComputedTorque(PAPER, rudder_limit=0.4)

@@ -5,11 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from autopilot.controllers.feedback_linearization import FeedbackLinearization
-from autopilot.reference import PAPER_REFERENCE
-from link.coefficients import PAPER
-from plant_sim.params import PlantParams
-from tests.inprocess import run_codec
+from autopilot.config import ControllerSettings
+from autopilot.study import SCENARIOS, run_in_process
 from tests.procs import run
 from tests.recordings import rrd_row_counts, tlog_counts, tlog_messages
 
@@ -37,17 +34,18 @@ def test_summary_printed_and_written(hil_run):
 
 def test_udp_run_equals_in_process_loop_step_for_step(hil_run):
     run_dir, _ = hil_run
-    core, truth = run_codec(PlantParams(dt=DT), FeedbackLinearization(PAPER, 5.0), PAPER_REFERENCE, STEPS)
+    rec, core, _ = run_in_process(SCENARIOS[0], ControllerSettings(lambda1=5.0), DURATION, DT)
     expected = core.trace()
     with np.load(run_dir / "autopilot_trace.npz") as got:
         for name in ("t", "y", "psi", "e_y", "e_psi", "alpha_s", "alpha_b"):
             # Lockstep is deterministic and both sides use the same codec: bit-identical
             # up to floating-point tolerance (1e-12 relative).
             np.testing.assert_allclose(got[name], expected[name], rtol=1e-12, atol=1e-12, err_msg=name)
-    truth = np.array(truth)
+    truth = np.array(rec.states)
     with np.load(run_dir / "vehicle_trace.npz") as veh:
         for i, name in enumerate(("t", "x_n", "y_e", "psi", "v", "r")):
-            np.testing.assert_allclose(veh[name], truth[:, i], rtol=1e-12, atol=1e-12, err_msg=name)
+            # Row 0 is the initial state; row k + 1 the state after step k.
+            np.testing.assert_allclose(veh[name][1:], truth[:, i], rtol=1e-12, atol=1e-12, err_msg=name)
 
 
 def test_recording_holds_expected_entities_and_counts(hil_run):

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from autopilot.controllers.base import Errors, GainError, Measurement, check_positive
+from autopilot.controllers.base import Errors, GainError, Measurement, check_positive, saturate
 from autopilot.controllers.feedback_linearization import COS_PSI_MIN, FeedbackLinearization
 from autopilot.reference import ReferenceSample
 from link.coefficients import Coefficients
@@ -358,10 +358,7 @@ class AdaptiveComputedTorque:
         return alpha_s, alpha_b
 
     def _limit(self, alpha_s: float, alpha_b: float) -> tuple[float, float]:
-        lim = self.rudder_limit
-        self._saturated = lim is not None and (abs(alpha_s) > lim or abs(alpha_b) > lim)
-        if self._saturated:
-            alpha_s, alpha_b = max(-lim, min(lim, alpha_s)), max(-lim, min(lim, alpha_b))
+        alpha_s, alpha_b, self._saturated = saturate(alpha_s, alpha_b, self.rudder_limit)
         return alpha_s, alpha_b
 
     def _may_adapt(self, meas: Measurement) -> bool:

@@ -72,3 +72,23 @@ def check_positive(name: str, value: float) -> float:
     if not math.isfinite(value) or value <= 0:
         raise GainError(f"{name} must be a positive finite number, got {value}")
     return float(value)
+
+
+def saturate(alpha_s: float, alpha_b: float, limit: float | None) -> tuple[float, float, bool]:
+    """Both rudders scaled by one factor so that neither exceeds `limit` (rad).
+
+    Scaling keeps the direction of [alpha_s, alpha_b], hence of the sway force and yaw moment
+    F u^2 alpha they make. Clipping each rudder alone does not: with this B (mixed signs in
+    its second row) two rudders clipped at +limit can turn the vehicle the wrong way.
+    Returns the angles and whether they were scaled.
+    """
+    if limit is None:
+        return alpha_s, alpha_b, False
+    peak = max(abs(alpha_s), abs(alpha_b))
+    if peak <= limit:
+        return alpha_s, alpha_b, False
+    k = limit / peak
+    # The larger rudder lands exactly on the limit (k * peak may round past it).
+    if abs(alpha_s) >= abs(alpha_b):
+        return math.copysign(limit, alpha_s), alpha_b * k, True
+    return alpha_s * k, math.copysign(limit, alpha_b), True

@@ -167,7 +167,8 @@ def main() -> None:
     for name, cost in parts.items():
         print(f"  {name:42s} {1e6 * cost:8.1f} us  {100 * cost / step:5.1f} % of a step")
     rest = step - sum(parts.values())
-    print(f"  {'rest (loop, select, scheduling, dispatch)':42s} {1e6 * rest:8.1f} us  {100 * rest / step:5.1f} %")
+    label = "rest (loop, select, scheduling, dispatch)"
+    print(f"  {label:42s} {1e6 * rest:8.1f} us  {100 * rest / step:5.1f} %")
 
 
 if __name__ == "__main__":
