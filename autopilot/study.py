@@ -41,7 +41,7 @@ from plant_sim.vehicle import odometry_of, rudders_from_controls, stamp_us
 
 BAND_Y = 0.05  # m, error band for "time to enter"
 BAND_PSI = 0.05  # rad
-STEADY_FROM = 10.0  # model s: the steady window is [STEADY_FROM, end]
+STEADY_FRACTION = 0.5  # the steady window is the second half of a run (10-20 s of the paper's 20 s)
 
 
 @dataclass(frozen=True, slots=True)
@@ -152,7 +152,7 @@ def _window_metrics(t: np.ndarray, e: np.ndarray, dt: float) -> dict[str, float]
 
 def metrics(rec: RunRecord, dt: float, limit: float, p_true: tuple[float, ...] | None) -> dict[str, Any]:
     t = np.array(rec.t)
-    steady = t >= STEADY_FROM
+    steady = t >= STEADY_FRACTION * (t[-1] + dt)
     out: dict[str, Any] = {}
     for ch, band in (("e_y", BAND_Y), ("e_psi", BAND_PSI)):
         e = np.array(getattr(rec, ch))
@@ -331,9 +331,8 @@ def main(argv: list[str] | None = None) -> int:
 
     def body() -> int:
         if not (math.isfinite(args.dt) and args.dt > 0 and math.isfinite(args.duration)
-                and args.duration > STEADY_FROM):
-            raise ValueError(f"--dt must be positive and --duration longer than the {STEADY_FROM:g} s "
-                             "before the steady window")
+                and args.duration >= 10 * args.dt):
+            raise ValueError("--dt must be positive and --duration at least ten control periods")
         runs = selected(args)
         out = args.out or Path("logs") / f"study-{time.strftime('%Y%m%d-%H%M%S')}"
         out.mkdir(parents=True, exist_ok=True)
@@ -342,7 +341,7 @@ def main(argv: list[str] | None = None) -> int:
         wall = time.monotonic() - start
         print(table(results))
         plots = [] if args.no_plots or args.udp else plot(results, out)
-        doc = {"duration_s": args.duration, "dt_s": args.dt, "steady_from_s": STEADY_FROM,
+        doc = {"duration_s": args.duration, "dt_s": args.dt, "steady_from_s": STEADY_FRACTION * args.duration,
                "bands": {"e_y_m": BAND_Y, "e_psi_rad": BAND_PSI}, "wall_s": wall,
                "transport": "udp" if args.udp else "in-process codec",
                "scenarios": {s.name: s.description for s in SCENARIOS},

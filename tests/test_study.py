@@ -1,0 +1,58 @@
+"""The comparison study: safety of the adaptive laws in every scenario, UDP equals in-process."""
+
+import json
+
+import numpy as np
+import pytest
+
+from autopilot.study import CASES, SCENARIOS, evaluate, evaluate_udp
+from tests.procs import one_line_error, run
+
+ADAPTIVE_CASES = [c for c in CASES if c.settings.controller != "feedback_linearization"]
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS, ids=lambda s: s.name)
+@pytest.mark.parametrize("case", ADAPTIVE_CASES, ids=lambda c: c.label)
+def test_estimates_stay_in_the_box_and_finite(scenario, case):
+    r = evaluate(scenario, case, duration=2.0, dt=1e-3)
+    assert r["inside_box"], r
+    # det(H_hat) = (p1 p8 - p4 p5) / cos psi; the box keeps p1 p8 - p4 p5 at >= 5 % of the
+    # nominal 1.806 (ParameterBox): never singular.
+    assert r["min_abs_det"] >= 0.05 * 1.806
+    assert r["finite_estimates"] and r["metrics"]["finite"]
+
+
+def test_udp_run_gives_the_same_numbers_as_in_process():
+    scenario = next(s for s in SCENARIOS if s.name == "drift")
+    case = next(c for c in CASES if c.label == "adaptive")
+    udp = evaluate_udp(scenario, case, duration=2.0, dt=1e-3)["metrics"]
+    mem = evaluate(scenario, case, duration=2.0, dt=1e-3)["metrics"]
+    mem.pop("param_error_final")
+    for key in ("e_y", "e_psi", "stern", "bow"):
+        for name, value in udp[key].items():
+            expected = mem[key][name]
+            if isinstance(value, dict):
+                for k, v in value.items():
+                    assert v == pytest.approx(expected[k], rel=1e-9, abs=1e-12), (key, name, k)
+            else:
+                assert value == pytest.approx(expected, rel=1e-9, abs=1e-12, nan_ok=True), (key, name)
+    assert udp["saturated_percent"] == mem["saturated_percent"]
+
+
+def test_compare_command_writes_table_json_and_plots(tmp_path):
+    proc = run("autopilot.study", "--duration", "0.5", "--scenarios", "nominal", "realistic",
+               "--cases", "0", "2", "--out", str(tmp_path), timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "nominal    FL l=5" in proc.stdout and "realistic  adaptive" in proc.stdout
+    doc = json.loads((tmp_path / "study.json").read_text())
+    assert [(r["scenario"], r["case"]) for r in doc["results"]] == [
+        ("nominal", "FL l=5"), ("nominal", "adaptive"), ("realistic", "FL l=5"), ("realistic", "adaptive")]
+    for name in ("nominal.png", "realistic.png"):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert np.isfinite(doc["results"][0]["metrics"]["e_y"]["all"]["rms"])
+
+
+def test_bad_arguments_refused():
+    proc = run("autopilot.study", "--duration", "0", timeout=60)
+    assert proc.returncode == 2
+    assert "at least ten control periods" in one_line_error(proc.stderr, "auv-compare")
