@@ -370,7 +370,7 @@ class AdaptiveComputedTorque:
                     f"adaptive law needs measured ydd, psidd (got {meas.ydd}, {meas.psidd} at t = {meas.t})"
                 )
             if not self._warned:
-                log.warning("no measured accelerations at t = %s: adaptation held", meas.t)
+                log.debug("no measured accelerations at t = %s: adaptation held", meas.t)
                 self._warned = True
             return False
         return True
