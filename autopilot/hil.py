@@ -31,7 +31,8 @@ SIM_FLAGS = ("mode", "speed", "dt", "substeps", "rudders", "rudder_limit", "rudd
              "drift_time",
              "telemetry", "lockstep_timeout", "failsafe_timeout")
 AUTOPILOT_FLAGS = ("config", "controller", "lambda1", "lambda2", "phi", "gamma", "filter_form", "rule_base",
-                   "nominal_scale", "accel_tau", "reference", "full_scale", "duration", "dt", "transient")
+                   "nominal_scale", "accel_tau", "reference", "full_scale", "duration", "dt", "transient",
+                   "progress")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -59,6 +60,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--viewer", action="store_true", help="also stream to a spawned rerun viewer")
     p.add_argument("--no-recording", action="store_true")
     p.add_argument("--timeout", type=float, default=900.0, help="wall s for the whole run")
+    p.add_argument("--progress", type=float, help="the autopilot logs the model time every this many s")
     return p
 
 

@@ -20,9 +20,9 @@ def run(module: str, *args: str, timeout: float = 120.0,
                           cwd=cwd or REPO)
 
 
-def start(module: str, *args: str, cwd: Path | None = None) -> subprocess.Popen:
+def start(module: str, *args: str, cwd: Path | None = None, new_session: bool = False) -> subprocess.Popen:
     return subprocess.Popen(program(module, *args), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, cwd=cwd or REPO)
+                            text=True, cwd=cwd or REPO, start_new_session=new_session)
 
 
 def free_port() -> int:
