@@ -24,6 +24,12 @@ from tests.procs import free_port, one_line_error, run
     ("autopilot.hil", "auv-hil", ["--dt", "0"], "--dt must be positive"),
     ("autopilot.hil", "auv-hil", ["--set-nothing"], "unrecognized arguments"),
     ("autopilot.hil", "auv-hil", ["--drift", "-5"], "drift delta"),
+    ("autopilot", "auv-autopilot",
+     ["--controller", "adaptive", "--filter-form", "edot+phi*e", "--phi", "100"],
+     r"Y = e' \+ phi e with phi = 100.0 1/s is not strictly positive real"),
+    ("autopilot", "auv-autopilot", ["--controller", "adaptive", "--gamma", "-1"], "gamma"),
+    ("autopilot", "auv-autopilot", ["--config", "/nonexistent/c.json"], "cannot read controller config"),
+    ("autopilot.hil", "auv-hil", ["--controller", "fuzzy", "--phi", "0"], r"phi\[0\] must be a positive"),
 ])
 def test_refused_with_one_line(module, prog, args, match):
     proc = run(module, *args, timeout=60)
@@ -47,3 +53,18 @@ def test_no_vehicle_is_a_clear_timeout(tmp_path):
                "--run-dir", str(tmp_path), timeout=60)
     assert proc.returncode == 3
     assert "no vehicle heartbeat" in one_line_error(proc.stderr, "auv-autopilot")
+
+
+@pytest.mark.parametrize("content, match", [
+    ('{"controller": "adaptive", "phy": 100}', r"unknown key\(s\) phy"),
+    ('{"controller": "pid"}', "unknown controller 'pid'"),
+    ('{"rule_base": "fancy"}', "unknown rule base 'fancy'"),
+    ('[1, 2]', "must hold a JSON object"),
+    ('{"phi": ', "cannot read controller config"),
+])
+def test_bad_config_file_refused(tmp_path, content, match):
+    path = tmp_path / "c.json"
+    path.write_text(content)
+    proc = run("autopilot", "--config", str(path), timeout=60)
+    assert proc.returncode == 2
+    assert re.search(match, one_line_error(proc.stderr, "auv-autopilot"))
