@@ -5,6 +5,8 @@ import os
 import signal
 from pathlib import Path
 
+import pytest
+
 from tests.procs import LineWatcher, free_port, start
 from tests.recordings import rrd_row_counts, tlog_messages
 
@@ -63,3 +65,21 @@ def test_death_of_the_vehicle_stops_the_autopilot(tmp_path):
     assert hil.wait(timeout=30) != 0
     assert "auv-sim exited with code -9; stopping the other" in err.rest()
     check_recordings(tmp_path)
+
+
+def test_adaptive_run_records_estimates_truth_gains_and_lyapunov(tmp_path):
+    from tests.procs import run
+
+    proc = run("autopilot.hil", "--controller", "fuzzy", "--drift", "0.3", "--drift-time", "1",
+               "--duration", "1", "--run-dir", str(tmp_path), timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    counts = rrd_row_counts(tmp_path / "autopilot.rrd")
+    steps = json.loads((tmp_path / "summary.json").read_text())["steps"]
+    for name in [f"p_hat/{i}" for i in range(1, 9)] + ["gamma/y", "gamma/psi", "V", "Y/y", "Y/psi",
+                                                       "saturated"]:
+        assert counts[name] == steps, name
+    truth = json.loads((tmp_path / "truth.json").read_text())
+    assert all(counts[f"p_true/{i}"] == len(truth["t"]) == 11 for i in range(1, 9))
+    # The drifted truth at 1 s differs from the nominal at 0 s: the recording shows the drift.
+    assert truth["p_true/1"][0] == pytest.approx(2.187832, abs=1e-6)
+    assert abs(truth["p_true/1"][-1] - truth["p_true/1"][0]) > 0.1
