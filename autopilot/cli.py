@@ -26,8 +26,10 @@ from autopilot.loop import ControlLoop, LoopConfig
 from autopilot.reference import FLYABLE_REFERENCE, PAPER_REFERENCE, Reference
 from autopilot.summary import format_summary, tracking_summary, write_summary
 from autopilot.telemetry import Telemetry
-from link.cli import EXIT_OK, OneLineParser, run_main
+from link.cli import EXIT_OK, OneLineParser, defer_signals, run_main
 from link.endpoint import Endpoint
+from link.faults import add_fault_args, faults_from
+from link.signing import add_signing_args, signing_from
 
 REFERENCES: dict[str, Reference] = {"paper": PAPER_REFERENCE, "flyable": FLYABLE_REFERENCE}
 SETTINGS_FLAGS = ("controller", "lambda1", "lambda2", "phi", "gamma", "filter_form", "rule_base",
@@ -75,6 +77,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--truth", type=Path, default=None,
                    help="JSON of true parameter series from a launcher, for the recording only "
                         "(the controller never sees it)")
+    p.add_argument("--hold-timeout", type=float, default=0.3,
+                   help="wall s of telemetry silence after which rudders are commanded neutral")
+    p.add_argument("--tlog", type=Path, default=None, help="also write this side's MAVProxy-format tlog here")
+    add_signing_args(p)
+    add_fault_args(p)
     return p
 
 
@@ -126,7 +133,7 @@ def finish(args: argparse.Namespace, run_dir: Path, loop: ControlLoop, wall: flo
     summary.update(controller=repr(loop.core.controller), wall_s=wall,
                    steps_per_s=summary["steps"] / wall if wall > 0 else 0.0,
                    link=link_summary(loop, wall), recording_counts=loop.tel.counts(),
-                   final_terms=loop.core.controller.terms())
+                   final_terms=loop.core.controller.terms(), safety=loop.safety())
     write_summary(run_dir / "summary.json", summary)
     return summary
 
@@ -146,8 +153,10 @@ def main(argv: list[str] | None = None) -> int:
         run_dir = args.run_dir or default_run_dir()
         run_dir.mkdir(parents=True, exist_ok=True)
         cfg = LoopConfig(duration=args.duration, wait_timeout=args.wait_timeout,
-                         telemetry_timeout=args.telemetry_timeout, progress=args.progress)
-        with Endpoint(args.connect, args.system, args.component) as link, \
+                         telemetry_timeout=args.telemetry_timeout, progress=args.progress,
+                         hold_timeout=args.hold_timeout)
+        with Endpoint(args.connect, args.system, args.component, tlog=args.tlog, signing=signing_from(args),
+                      faults=faults_from(args)) as link, \
                 open_telemetry(args, run_dir) as tel:
             if args.truth is not None:
                 log_truth(tel, args.truth)
@@ -156,6 +165,7 @@ def main(argv: list[str] | None = None) -> int:
             try:
                 loop.run()
             finally:
+                defer_signals()  # a stop from here on must not cut the summary or the recording short
                 summary = finish(args, run_dir, loop, time.monotonic() - start)
         print(format_summary(summary))
         return EXIT_OK

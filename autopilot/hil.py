@@ -23,16 +23,18 @@ import numpy as np
 from autopilot.cli import add_controller_args
 from autopilot.summary import format_summary, write_summary
 from link.cli import EXIT_LINK, EXIT_OK, Interrupted, OneLineParser, run_main
+from link.faults import FAULT_FLAGS, add_fault_args
+from link.signing import write_key
 
 STOP_GRACE_S = 5.0  # wall s a child has to finish its recordings after SIGTERM
 
 SIM_FLAGS = ("mode", "speed", "dt", "substeps", "rudders", "rudder_limit", "rudder_rate", "rudder_lag",
              "current_speed", "current_direction", "current_sigma", "current_max", "seed", "drift",
              "drift_time",
-             "telemetry", "lockstep_timeout", "failsafe_timeout")
+             "telemetry", "lockstep_timeout", "lockstep_resend", "failsafe_timeout", *FAULT_FLAGS)
 AUTOPILOT_FLAGS = ("config", "controller", "lambda1", "lambda2", "phi", "gamma", "filter_form", "rule_base",
                    "nominal_scale", "accel_tau", "reference", "full_scale", "duration", "dt", "transient",
-                   "progress")
+                   "progress", "hold_timeout", *FAULT_FLAGS)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -56,6 +58,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--telemetry", choices=("odometry", "ardupilot"))
     p.add_argument("--lockstep-timeout", type=float)
     p.add_argument("--failsafe-timeout", type=float)
+    p.add_argument("--lockstep-resend", type=float, help="vehicle: wall s before it says a state again")
+    p.add_argument("--hold-timeout", type=float, help="autopilot: wall s without telemetry before neutral")
+    p.add_argument("--signing", action="store_true",
+                   help="sign both sides with a fresh key (run dir/signing.key, mode 0600)")
+    add_fault_args(p)
     p.add_argument("--run-dir", type=Path, default=None, help="default: logs/<date-time>-<pid>")
     p.add_argument("--viewer", action="store_true", help="also stream to a spawned rerun viewer")
     p.add_argument("--no-recording", action="store_true")
@@ -82,7 +89,8 @@ def forward(args: argparse.Namespace, names: tuple[str, ...]) -> list[str]:
 def commands(args: argparse.Namespace, run_dir: Path, port: int) -> tuple[list[str], list[str]]:
     sim = [sys.executable, "-m", "plant_sim", "--connect", f"udpout:127.0.0.1:{port}",
            "--duration", str(args.duration), "--tlog", str(run_dir / "vehicle.tlog"),
-           "--trace", str(run_dir / "vehicle_trace.npz"), *forward(args, SIM_FLAGS)]
+           "--trace", str(run_dir / "vehicle_trace.npz"), "--summary", str(run_dir / "vehicle_summary.json"),
+           *forward(args, SIM_FLAGS)]
     if args.drag:
         sim.append("--drag")
     if args.rudders == "realistic" and args.full_scale == 1000.0:
@@ -176,6 +184,9 @@ def add_vehicle_truth(run_dir: Path) -> dict:
             summary["peak_alpha_s_actual"] = float(np.max(np.abs(tr["alpha_s"]))) if tr["t"].size else 0.0
             summary["peak_alpha_b_actual"] = float(np.max(np.abs(tr["alpha_b"]))) if tr["t"].size else 0.0
             summary["vehicle_steps"] = int(tr["t"].size)
+    vehicle_path = run_dir / "vehicle_summary.json"
+    if vehicle_path.exists():
+        summary["vehicle"] = json.loads(vehicle_path.read_text())
     write_summary(path, summary)
     return summary
 
@@ -188,6 +199,12 @@ def main(argv: list[str] | None = None) -> int:
         sim, ap = commands(args, run_dir, free_udp_port())
         check_configuration(sim, args)
         run_dir.mkdir(parents=True, exist_ok=True)
+        if args.signing:
+            key = run_dir / "signing.key"
+            key.unlink(missing_ok=True)  # a fresh key for every run
+            write_key(key)
+            sim += ["--signing-key", str(key)]
+            ap += ["--signing-key", str(key)]
         if "--truth" in ap:
             write_truth(args, run_dir)
         pair = Pair(sim, ap, run_dir)

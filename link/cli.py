@@ -15,8 +15,13 @@ EXIT_LINK = 3  # the peer went silent, a lockstep timeout, a port that cannot be
 EXIT_INTERRUPTED = 130
 
 
-class Interrupted(Exception):  # noqa: N818  (a signal, not an error)
-    """SIGINT or SIGTERM arrived; raised so that recordings are closed on the way out."""
+class Interrupted(BaseException):  # a signal, not an error
+    """SIGINT or SIGTERM arrived; raised so that recordings are closed on the way out.
+
+    A BaseException, as KeyboardInterrupt is: raised from a signal handler it can land in
+    any code, and `except Exception` there (logging's emit, a parser's guard) must not
+    swallow it. `raise_if_stopped`, called on every endpoint poll, is the backstop.
+    """
 
 
 class PeerLostError(RuntimeError):
@@ -30,11 +35,38 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
 
 
+_deferred: list[str] = []  # signals that arrived while recordings were being finished
+_deferring = False
+_stopped: str | None = None  # the first signal's name
+
+
 def _raise_interrupted(signum: int, frame: object) -> None:
     # Once: a second signal during the clean-up must not cut a recording short.
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    raise Interrupted(signal.Signals(signum).name)
+    global _stopped
+    name = signal.Signals(signum).name
+    _stopped = _stopped or name
+    if _deferring:
+        _deferred.append(name)
+        return
+    raise Interrupted(name)
+
+
+def raise_if_stopped() -> None:
+    """Raise Interrupted if a signal came and was lost on its way (swallowed by a bare except)."""
+    if _stopped is not None and not _deferring:
+        raise Interrupted(_stopped)
+
+
+def defer_signals() -> None:
+    """From now on SIGINT/SIGTERM no longer interrupt: the program is finishing its recordings.
+
+    A signal that arrives afterwards is remembered, and run_main reports it and exits 130
+    once the body has returned, so a stop at any moment still leaves whole outputs.
+    """
+    global _deferring
+    _deferring = True
 
 
 def install_signal_handlers() -> None:
@@ -49,7 +81,10 @@ def run_main(prog: str, body: Callable[[], int]) -> int:
     logging.basicConfig(level=logging.INFO, format=f"{prog}: %(message)s")
     install_signal_handlers()
     try:
-        return body()
+        code = body()
+        if _deferred:
+            raise Interrupted(_deferred[0])
+        return code
     except Interrupted as e:
         print(f"{prog}: stopped by {e}", file=sys.stderr)
         return EXIT_INTERRUPTED

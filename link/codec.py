@@ -16,11 +16,13 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 import link  # noqa: F401  (sets MAVLINK20 before pymavlink is imported)
 from link import messages as m
+from link.signing import Signer, SigningConfig
 
 _COV_UNKNOWN = [math.nan] + [0.0] * 20  # first element NaN: "unknown" (ODOMETRY spec); zeros let
 # MAVLink 2 truncate the trailing payload (245 -> 165 bytes)
 MAV_FRAME_LOCAL_NED = 1
 MAV_FRAME_BODY_FRD = 12
+_MIN_FRAME = mavlink2.HEADER_LEN_V1 + 2  # what pymavlink's parser expects before it has a header
 
 
 def _us(time_s: float) -> int:
@@ -34,47 +36,92 @@ def _ms(time_s: float) -> int:
 @dataclass(slots=True)
 class CodecStats:
     decoded: int = 0
-    bad: int = 0  # bad CRC, bad prefix, truncated: MAVLink_bad_data from pymavlink
+    bad: int = 0  # bad CRC, bad prefix, bad length: MAVLink_bad_data from pymavlink
+    truncated: int = 0  # a datagram that ended inside a frame
+    malformed: int = 0  # a frame that parsed but whose fields could not be converted
     unknown: int = 0  # well-formed, but a message this system does not use
     lost: int = 0  # gaps in the senders' MAVLink sequence numbers
+    unsigned: int = 0  # signing on: no signature (or MAVLink 1)
+    bad_signature: int = 0  # signing on: signed, but not with our key
+    replay: int = 0  # signing on: good signature, old timestamp
+    last_rejected_from: tuple[int, int] | None = None  # sender ids of the last signing rejection
     by_type: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def signing_rejected(self) -> int:
+        return self.unsigned + self.bad_signature + self.replay
 
 
 class PymavlinkCodec:
-    """One per endpoint: owns the MAVLink 2 sequence counter and the parser's buffer."""
+    """One per endpoint: owns the MAVLink 2 sequence counter and the parser's buffer.
 
-    def __init__(self, system: int, component: int) -> None:
+    `mav` packs (and signs, when a signing configuration is given); a second MAVLink object
+    parses, without a key, so that signatures are checked by link.signing (see there why).
+    """
+
+    def __init__(self, system: int, component: int, signing: SigningConfig | None = None) -> None:
         self.mav = mavlink2.MAVLink(None, srcSystem=system, srcComponent=component)
-        self.mav.robust_parsing = True
+        self._parser = mavlink2.MAVLink(None, srcSystem=system, srcComponent=component)
+        self._parser.robust_parsing = True
         self.system, self.component = system, component
+        self.signer = Signer(signing, self.mav) if signing is not None else None
         self.stats = CodecStats()
         self._last_seq: dict[tuple[int, int], int] = {}
+        self.frames: list[bytes] | None = None  # when a list, decode() appends each well-formed frame
+        self.well_formed = 0  # well-formed frames in the last decode() (signed or not, known or not)
 
     def encode(self, msg: m.Message) -> bytes:
+        if self.signer is not None:
+            self.signer.before_send()
         return _ENCODERS[type(msg)](msg).pack(self.mav)
 
-    def decode(self, data: bytes) -> list[m.Received]:
-        """Every whole message in one datagram (or stream chunk), via parse_buffer."""
+    def decode(self, data: bytes, datagram: bool = False) -> list[m.Received]:
+        """Every whole message in one datagram (or stream chunk), via parse_buffer.
+
+        A datagram is parsed on its own: one that ends inside a frame is counted as truncated
+        and its tail discarded, so it cannot swallow the start of the next datagram.
+        """
+        parser = self._parser
         try:
-            raw = self.mav.parse_buffer(data) or []
-        except Exception:
+            raw = parser.parse_buffer(data) or []
+        except Exception:  # pymavlink raises several kinds on hostile input; none may escape
             self.stats.bad += 1
-            return []
+            raw = []
+        if datagram and parser.buf:
+            self.stats.truncated += 1
+            parser.buf, parser.buf_index, parser.expected_length = bytearray(), 0, _MIN_FRAME
         out: list[m.Received] = []
+        stats = self.stats
+        well_formed = 0
         for pm in raw:
             name = pm.get_type()
+            if name == "BAD_DATA":
+                stats.bad += 1
+                continue
+            well_formed += 1
+            if self.frames is not None:
+                self.frames.append(bytes(pm.get_msgbuf()))
+            if self.signer is not None:
+                verdict = self.signer.check(pm.get_msgbuf())
+                if verdict is not None:
+                    setattr(stats, verdict, getattr(stats, verdict) + 1)
+                    stats.last_rejected_from = (pm.get_srcSystem(), pm.get_srcComponent())
+                    continue
             conv = _DECODERS.get(name)
             if conv is None:
-                if name == "BAD_DATA":
-                    self.stats.bad += 1
-                else:
-                    self.stats.unknown += 1
+                stats.unknown += 1
                 continue
-            self.stats.decoded += 1
-            self.stats.by_type[name] = self.stats.by_type.get(name, 0) + 1
+            try:
+                msg = conv(pm)
+            except (ValueError, ArithmeticError, TypeError, IndexError, AttributeError):
+                stats.malformed += 1
+                continue
+            stats.decoded += 1
+            stats.by_type[name] = stats.by_type.get(name, 0) + 1
             src = (pm.get_srcSystem(), pm.get_srcComponent())
             self._count_loss(src, pm.get_seq())
-            out.append(m.Received(conv(pm), src[0], src[1], getattr(pm, "time_usec", None)))
+            out.append(m.Received(msg, src[0], src[1], getattr(pm, "time_usec", None)))
+        self.well_formed = well_formed
         return out
 
     def _count_loss(self, src: tuple[int, int], seq: int) -> None:
@@ -102,7 +149,11 @@ def _euler_q(o: m.Odometry) -> tuple[float, float, float, float]:
 
 
 def _dec_odometry(pm: Any) -> m.Odometry:
-    roll, pitch, yaw = m.quaternion_to_euler(pm.q)
+    norm2 = sum(c * c for c in pm.q)
+    if not 0.81 <= norm2 <= 1.21:  # |q| outside [0.9, 1.1] (or NaN): no attitude, not a guess
+        roll = pitch = yaw = math.nan
+    else:
+        roll, pitch, yaw = m.quaternion_to_euler(pm.q)
     return m.Odometry(pm.time_usec * 1e-6, pm.x, pm.y, pm.z, yaw, pm.vx, pm.vy, pm.vz,
                       pm.yawspeed, roll, pitch, pm.rollspeed, pm.pitchspeed)
 
@@ -111,12 +162,12 @@ def _enc_target(a: m.ActuatorTarget) -> Any:
     stamp = a.time_usec if a.time_usec is not None else _us(a.time_s)
     controls = list(a.controls) + [0.0] * (8 - len(a.controls))
     return mavlink2.MAVLink_set_actuator_control_target_message(
-        stamp, 0, a.target_system, a.target_component, controls)
+        stamp, a.group, a.target_system, a.target_component, controls)
 
 
 def _dec_target(pm: Any) -> m.ActuatorTarget:
     return m.ActuatorTarget(pm.time_usec * 1e-6, tuple(pm.controls), pm.target_system,
-                            pm.target_component, pm.time_usec)
+                            pm.target_component, pm.time_usec, pm.group_mlx)
 
 
 def _enc_heartbeat(h: m.Heartbeat) -> Any:
@@ -190,13 +241,18 @@ def _dec_global(pm: Any) -> m.GlobalPosition:
 def _enc_sys_status(s: m.SysStatus) -> Any:
     volt = 0xFFFF if math.isnan(s.voltage_v) else round(s.voltage_v * 1000)
     return mavlink2.MAVLink_sys_status_message(0, 0, 0, round(s.load_percent * 10), volt, -1, -1,
-                                               round(s.drop_rate_comm_percent * 100), s.errors_comm,
-                                               0, 0, 0, 0)
+                                               min(round(s.drop_rate_comm_percent * 100), 10000),
+                                               _u16(s.errors_comm), *(_u16(c) for c in s.errors_count))
+
+
+def _u16(count: int) -> int:
+    return min(max(int(count), 0), 0xFFFF)  # counters saturate on the wire
 
 
 def _dec_sys_status(pm: Any) -> m.SysStatus:
     volt = math.nan if pm.voltage_battery == 0xFFFF else pm.voltage_battery / 1000
-    return m.SysStatus(pm.load / 10, volt, pm.errors_comm, pm.drop_rate_comm / 100)
+    return m.SysStatus(pm.load / 10, volt, pm.errors_comm, pm.drop_rate_comm / 100,
+                       (pm.errors_count1, pm.errors_count2, pm.errors_count3, pm.errors_count4))
 
 
 def _enc_servo(s: m.ServoOutputRaw) -> Any:

@@ -103,6 +103,8 @@ class SysStatus:
     voltage_v: float = math.nan
     errors_comm: int = 0
     drop_rate_comm_percent: float = 0.0
+    errors_count: tuple[int, int, int, int] = (0, 0, 0, 0)  # autopilot-specific; the vehicle's use:
+    # (signing rejections, commands refused for authority, bad values refused, failsafes)
 
 
 @dataclass(frozen=True, slots=True)
@@ -128,6 +130,7 @@ class ActuatorTarget:
     target_system: int = 1
     target_component: int = 1
     time_usec: int | None = None  # the exact wire stamp, kept for lockstep matching
+    group: int = 0  # group_mlx; only group 0 (the rudders) is used
 
 
 @dataclass(frozen=True, slots=True)

@@ -2,17 +2,21 @@
 timestamp in microseconds since the Unix epoch, then the raw MAVLink packet.
 
 Each record goes to the file in one unbuffered write, so a process killed at any moment
-leaves a log that is whole up to its last record; pymavlink's mavlogfile reads it.
+(kill -9 included: the kernel finishes a write it has begun) leaves a log that is whole up
+to its last record; pymavlink's mavlogfile reads it. A short write (a full disk) is cut
+back to the last whole record and ends the log, with a warning, rather than leave a torn one.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 import struct
 import time
 from pathlib import Path
 
 _STAMP = struct.Struct(">Q")
+log = logging.getLogger(__name__)
 
 
 class TlogWriter:
@@ -21,13 +25,33 @@ class TlogWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._fd: int | None = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND, 0o644)
         self.records = 0
+        self._size = 0
 
     def write(self, packet: bytes, wall_time: float | None = None) -> None:
         if self._fd is None:
             return
         stamp = int((time.time() if wall_time is None else wall_time) * 1e6)
-        os.write(self._fd, _STAMP.pack(stamp) + packet)
+        record = _STAMP.pack(stamp) + packet
+        try:
+            written = os.write(self._fd, record)
+        except OSError as e:
+            written, reason = -1, e.strerror
+        else:
+            reason = "short write"
+        if written != len(record):
+            self._give_up(reason)
+            return
+        self._size += written
         self.records += 1
+
+    def _give_up(self, reason: str | None) -> None:
+        log.warning("telemetry log %s stopped after %d records: %s", self.path, self.records, reason)
+        assert self._fd is not None
+        try:
+            os.ftruncate(self._fd, self._size)
+        finally:
+            os.close(self._fd)
+            self._fd = None
 
     def close(self) -> None:
         if self._fd is not None:

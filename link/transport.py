@@ -1,6 +1,6 @@
 """Byte transports behind a connection string, in the syntax of pymavlink and MAVProxy.
 
-udpin:HOST:PORT   listen; reply to every peer heard from (telemetry reaches each listener)
+udpin:HOST:PORT   listen; reply to every MAVLink peer heard from (telemetry reaches each listener)
 udpout:HOST:PORT  send to HOST:PORT; replies come back to our ephemeral port
 udp:HOST:PORT     the same as udpin (pymavlink's legacy form)
 tcp:HOST:PORT     connect; tcpin:HOST:PORT listen for one client
@@ -17,11 +17,13 @@ import contextlib
 import errno
 import os
 import socket
+from collections import OrderedDict
 from typing import Protocol
 
 import link  # noqa: F401  (MAVLINK20 before pymavlink)
 
 MAX_DATAGRAM = 65535
+MAX_PEERS = 8  # udpin: peers that get our telemetry
 
 
 class LinkError(OSError):
@@ -43,14 +45,27 @@ def _host_port(url: str, rest: str) -> tuple[str, int]:
 
 
 class UdpTransport:
+    """One UDP socket. udpout sends to its one target; udpin replies to the peers it hears.
+
+    A udpin peer is remembered once a datagram from it held a well-formed MAVLink frame
+    (the endpoint calls `heard()`), at most MAX_PEERS of them, the least recently heard
+    forgotten first: a sender of junk from many ports gets no telemetry and cannot push
+    the real peers out.
+    """
+
+    datagram = True
+
     def __init__(self, url: str, host: str, port: int, listen: bool) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.peers: list[tuple[str, int]] = []
+        self.target: tuple[str, int] | None = None
+        self.heard_peers: OrderedDict[tuple[str, int], None] = OrderedDict()
+        self.last_addr: tuple[str, int] | None = None
         try:
             if listen:
                 self.sock.bind((host, port))
             else:
-                self.peers.append((socket.gethostbyname(host), port))
+                self.target = (socket.gethostbyname(host), port)
+                self.sock.bind(("", 0))  # the ephemeral port sendto would pick, known from the start
         except OSError as e:
             self.sock.close()
             if e.errno == errno.EADDRINUSE:
@@ -58,6 +73,11 @@ class UdpTransport:
             raise LinkError(f"cannot open {url!r}: {e.strerror or e}") from None
         self.sock.setblocking(False)
         self.listen = listen
+        self._recvfrom = self.sock.recvfrom
+
+    @property
+    def peers(self) -> list[tuple[str, int]]:
+        return ([self.target] if self.target else []) + list(self.heard_peers)
 
     @property
     def local_address(self) -> tuple[str, int]:
@@ -65,16 +85,30 @@ class UdpTransport:
 
     def recv(self) -> bytes | None:
         try:
-            data, addr = self.sock.recvfrom(MAX_DATAGRAM)
+            data, self.last_addr = self._recvfrom(MAX_DATAGRAM)
         except (BlockingIOError, ConnectionRefusedError, InterruptedError):
             return None
-        if self.listen and addr not in self.peers:
-            self.peers.append(addr)
         return data
 
+    def heard(self) -> None:
+        """The last datagram was MAVLink: remember its sender as a peer (udpin only)."""
+        addr = self.last_addr
+        if not self.listen or addr is None:
+            return
+        peers = self.heard_peers
+        if addr in peers:
+            peers.move_to_end(addr)
+            return
+        peers[addr] = None
+        if len(peers) > MAX_PEERS:
+            peers.popitem(last=False)
+
     def write(self, data: bytes) -> None:
-        for addr in self.peers:
-            # A peer gone or a full buffer loses this datagram, as UDP may.
+        # A peer gone or a full buffer loses this datagram, as UDP may.
+        if self.target is not None:
+            with contextlib.suppress(BlockingIOError, ConnectionRefusedError):
+                self.sock.sendto(data, self.target)
+        for addr in self.heard_peers:
             with contextlib.suppress(BlockingIOError, ConnectionRefusedError):
                 self.sock.sendto(data, addr)
 
@@ -87,6 +121,8 @@ class UdpTransport:
 
 class MavutilTransport:
     """TCP and serial through pymavlink's mavutil (its recv/write, our parser)."""
+
+    datagram = False
 
     def __init__(self, url: str, device: str, baud: int = 115200) -> None:
         from pymavlink import mavutil

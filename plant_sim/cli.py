@@ -8,9 +8,11 @@ import math
 import sys
 from pathlib import Path
 
-from link.cli import EXIT_OK, OneLineParser, run_main
+from link.cli import EXIT_OK, OneLineParser, defer_signals, run_main
 from link.coefficients import PAPER, Coefficients
 from link.endpoint import Endpoint
+from link.faults import add_fault_args, faults_from
+from link.signing import add_signing_args, signing_from
 from plant_sim.params import CrossFlowDrag, Current, Drift, ParameterError, PlantParams, Rudders
 from plant_sim.plant import Plant
 from plant_sim.vehicle import Vehicle, VehicleConfig
@@ -30,10 +32,16 @@ def parser() -> argparse.ArgumentParser:
                    help="pymavlink connection string (default: send to an offboard controller on 14540)")
     p.add_argument("--system", type=int, default=1)
     p.add_argument("--component", type=int, default=1)
+    p.add_argument("--controller-system", type=int, default=1,
+                   help="system id of the only controller obeyed (default: the autopilot's, 1)")
+    p.add_argument("--controller-component", type=int, default=191,
+                   help="its component id (default: the autopilot's, 191)")
     p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     p.add_argument("--speed", type=float, default=1.0, help="realtime: model seconds per wall second")
     p.add_argument("--duration", type=float, default=None, help="model s; default: until stopped")
     p.add_argument("--lockstep-timeout", type=float, default=5.0, help="wall s")
+    p.add_argument("--lockstep-resend", type=float, default=0.25,
+                   help="wall s without the awaited command before the state is sent again")
     p.add_argument("--wait-timeout", type=float, default=60.0, help="wall s for a controller to arm us")
     p.add_argument("--failsafe-timeout", type=float, default=0.5, help="wall s")
     p.add_argument("--telemetry", choices=("odometry", "ardupilot"), default="odometry")
@@ -59,6 +67,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--psi0", type=float, default=30.0, help="deg")
     p.add_argument("--tlog", type=Path, help="write a MAVProxy-format telemetry log here")
     p.add_argument("--trace", type=Path, help="write the per-step truth (.npz) here")
+    p.add_argument("--summary", type=Path, help="write the vehicle summary (.json: refusals, failsafes) here")
+    add_signing_args(p)
+    add_fault_args(p)
     p.add_argument("--check", action="store_true", help="validate the configuration and exit")
     return p
 
@@ -99,9 +110,11 @@ def plant_params(args: argparse.Namespace) -> PlantParams:
 
 def vehicle_config(args: argparse.Namespace) -> VehicleConfig:
     return VehicleConfig(mode=args.mode, speed=args.speed, duration=args.duration,
-                         lockstep_timeout=args.lockstep_timeout, wait_timeout=args.wait_timeout,
+                         lockstep_timeout=args.lockstep_timeout, lockstep_resend=args.lockstep_resend,
+                         wait_timeout=args.wait_timeout,
                          failsafe_timeout=args.failsafe_timeout, telemetry=args.telemetry,
-                         telemetry_rate=args.telemetry_rate)
+                         telemetry_rate=args.telemetry_rate, controller_system=args.controller_system,
+                         controller_component=args.controller_component)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -109,15 +122,20 @@ def main(argv: list[str] | None = None) -> int:
 
     def body() -> int:
         params, cfg = plant_params(args), vehicle_config(args)
+        signing, faults = signing_from(args), faults_from(args)
         if args.check:
             return EXIT_OK
-        with Endpoint(args.connect, args.system, args.component, tlog=args.tlog) as link:
+        with Endpoint(args.connect, args.system, args.component, tlog=args.tlog, signing=signing,
+                      faults=faults) as link:
             vehicle = Vehicle(cfg, Plant(params), link)
             try:
                 vehicle.run()
             finally:
+                defer_signals()  # a stop from here on must not cut the records short
                 if args.trace is not None:
                     vehicle.trace.save(args.trace)
+                if args.summary is not None:
+                    vehicle.write_summary(args.summary)
         return EXIT_OK
 
     return run_main("auv-sim", body)

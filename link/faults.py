@@ -1,0 +1,163 @@
+"""A link-level fault injector: loss, duplication, reordering, delay and jitter, seeded.
+
+It wraps a transport's `write`, so each side impairs what it sends; give the flags to both
+sides (auv-hil forwards them) to impair both directions. Decisions come from one seeded
+random stream per endpoint (the seed mixed with the endpoint's system and component ids),
+a fixed number of draws per datagram, so a run's sequence of drops, copies and delays is a
+function of the seed and of the order of the datagrams.
+
+    loss       probability a datagram is dropped
+    duplicate  probability a datagram is sent twice (the copy has its own delay)
+    reorder    probability a datagram is held back and sent just after the next one
+               (or after REORDER_MAX_HOLD_S if no next one comes)
+    delay      wall s added to every datagram
+    jitter     wall s; each datagram's extra delay is uniform in [0, jitter], so datagrams
+               overtake each other when jitter exceeds their spacing
+
+Delayed datagrams wait in a queue that the endpoint drains whenever it polls, sends or
+waits (its waits end at the next release time), single-threaded, so nothing runs behind
+the owner's back. What the tlog records is what the side meant to send, before the faults.
+"""
+
+from __future__ import annotations
+
+import argparse
+import heapq
+import math
+import random
+import time
+from dataclasses import asdict, dataclass
+
+REORDER_MAX_HOLD_S = 0.05
+
+
+class FaultError(ValueError):
+    """Fault flags out of range."""
+
+
+@dataclass(frozen=True, slots=True)
+class FaultSpec:
+    loss: float = 0.0
+    duplicate: float = 0.0
+    reorder: float = 0.0
+    delay: float = 0.0  # wall s
+    jitter: float = 0.0  # wall s
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("loss", "duplicate", "reorder"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and 0.0 <= value <= 1.0):
+                raise FaultError(f"--fault-{name} is a probability in [0, 1], got {value}")
+        for name in ("delay", "jitter"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and 0.0 <= value <= 10.0):
+                raise FaultError(f"--fault-{name} must be between 0 and 10 s, got {value}")
+
+    @property
+    def active(self) -> bool:
+        return any((self.loss, self.duplicate, self.reorder, self.delay, self.jitter))
+
+
+@dataclass(slots=True)
+class FaultStats:
+    offered: int = 0  # datagrams the endpoint wrote
+    dropped: int = 0
+    duplicated: int = 0
+    reordered: int = 0
+    delivered: int = 0  # datagrams handed to the real transport, copies included
+
+
+class FaultyTransport:
+    """A transport whose writes are impaired per `FaultSpec`; reads pass through."""
+
+    def __init__(self, inner: object, spec: FaultSpec, salt: str = "") -> None:
+        self.inner = inner
+        self.spec = spec
+        self.rng = random.Random(f"{spec.seed}/{salt}")  # str seeds hash deterministically
+        self.stats = FaultStats()
+        self._queue: list[tuple[float, int, bytes]] = []
+        self._n = 0  # tie-breaker: equal release times keep their order
+        self._held: tuple[float, bytes] | None = None
+
+    def __getattr__(self, name: str) -> object:  # recv, fileno, local_address, ... of the inner
+        return getattr(self.inner, name)
+
+    def write(self, data: bytes) -> None:
+        now = time.monotonic()
+        self.pump(now)
+        s, rng = self.spec, self.rng
+        lose, dup, hold = rng.random(), rng.random(), rng.random()
+        lag = s.delay + s.jitter * rng.random()
+        lag2 = s.delay + s.jitter * rng.random()
+        self.stats.offered += 1
+        if lose < s.loss:
+            self.stats.dropped += 1
+            return
+        if hold < s.reorder and self._held is None:
+            self.stats.reordered += 1
+            self._held = (now + REORDER_MAX_HOLD_S, data)
+        else:
+            self._emit(now + lag, data, now)
+            self._release_held(now + lag, now)
+        if dup < s.duplicate:
+            self.stats.duplicated += 1
+            self._emit(now + lag2, data, now)
+
+    def _release_held(self, after: float, now: float) -> None:
+        if self._held is not None:
+            data, self._held = self._held[1], None
+            self._emit(after, data, now)
+
+    def _emit(self, due: float, data: bytes, now: float) -> None:
+        if due <= now and not self._queue:
+            self.stats.delivered += 1
+            self.inner.write(data)  # type: ignore[attr-defined]
+            return
+        self._n += 1
+        heapq.heappush(self._queue, (due, self._n, data))
+
+    def pump(self, now: float | None = None) -> None:
+        """Send every datagram whose release time has come."""
+        now = time.monotonic() if now is None else now
+        if self._held is not None and self._held[0] <= now:
+            self._release_held(now, now)
+        q = self._queue
+        while q and q[0][0] <= now:
+            _, _, data = heapq.heappop(q)
+            self.stats.delivered += 1
+            self.inner.write(data)  # type: ignore[attr-defined]
+
+    def next_due(self) -> float | None:
+        """Monotonic time of the next release, None when nothing waits."""
+        due = self._queue[0][0] if self._queue else None
+        if self._held is not None and (due is None or self._held[0] < due):
+            due = self._held[0]
+        return due
+
+    def close(self) -> None:
+        self.inner.close()  # type: ignore[attr-defined]
+
+    def summary(self) -> dict[str, object]:
+        return {**asdict(self.stats), **{f"spec_{k}": v for k, v in asdict(self.spec).items()}}
+
+
+def add_fault_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("fault injection on what this side sends (off by default)")
+    g.add_argument("--fault-loss", type=float, default=0.0, metavar="P", help="drop probability")
+    g.add_argument("--fault-duplicate", type=float, default=0.0, metavar="P", help="duplicate probability")
+    g.add_argument("--fault-reorder", type=float, default=0.0, metavar="P",
+                   help="probability a datagram is sent after the next one")
+    g.add_argument("--fault-delay", type=float, default=0.0, metavar="S", help="added delay, wall s")
+    g.add_argument("--fault-jitter", type=float, default=0.0, metavar="S",
+                   help="extra delay uniform in [0, S], wall s")
+    g.add_argument("--fault-seed", type=int, default=0)
+
+
+FAULT_FLAGS = ("fault_loss", "fault_duplicate", "fault_reorder", "fault_delay", "fault_jitter", "fault_seed")
+
+
+def faults_from(args: argparse.Namespace) -> FaultSpec | None:
+    spec = FaultSpec(loss=args.fault_loss, duplicate=args.fault_duplicate, reorder=args.fault_reorder,
+                     delay=args.fault_delay, jitter=args.fault_jitter, seed=args.fault_seed)
+    return spec if spec.active else None
