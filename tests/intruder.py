@@ -1,0 +1,75 @@
+"""A third party on the link, as its own OS process: sends prepared datagrams, reports replies.
+
+    python -m tests.intruder PLAN.json
+
+PLAN: {"target": [host, port], "datagrams": [hex, ...], "interval": s between datagrams,
+"listen": s to keep listening after the last one, "hello": hex sent first (optional)}.
+Prints one JSON line: {"sent": n, "received": {message type: count}, "acks": [[command,
+result], ...], "bytes_in": n}. The tests build the datagrams (pymavlink, in the test
+process); this process only puts them on the wire from its own socket and port, the way a
+second ground station or an attacker on the network would.
+"""
+
+from __future__ import annotations
+
+import json
+import select
+import socket
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+import link  # noqa: F401  (MAVLINK20 before pymavlink)
+
+
+def main(plan_path: str) -> int:
+    plan = json.loads(Path(plan_path).read_text())
+    target = (plan["target"][0], int(plan["target"][1]))
+    interval = float(plan.get("interval", 0.001))
+    datagrams = [bytes.fromhex(h) for h in plan["datagrams"]]
+    parser = mavlink2.MAVLink(None)
+    parser.robust_parsing = True
+    received: Counter[str] = Counter()
+    acks: list[list[int]] = []
+    bytes_in = 0
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setblocking(False)
+
+    def drain(until: float) -> None:
+        nonlocal bytes_in
+        while (left := until - time.monotonic()) > 0:
+            if not select.select([sock], [], [], left)[0]:
+                return
+            for _ in range(10_000):
+                try:
+                    data, _ = sock.recvfrom(65535)
+                except (BlockingIOError, ConnectionRefusedError):
+                    break
+                bytes_in += len(data)
+                for msg in parser.parse_buffer(data) or []:
+                    received[msg.get_type()] += 1
+                    if msg.get_type() == "COMMAND_ACK":
+                        acks.append([msg.command, msg.result])
+                parser.buf, parser.buf_index, parser.expected_length = bytearray(), 0, 8
+
+    sent = 0
+    if plan.get("hello"):
+        sock.sendto(bytes.fromhex(plan["hello"]), target)
+        drain(time.monotonic() + 0.05)
+    for data in datagrams:
+        try:
+            sock.sendto(data, target)
+            sent += 1
+        except (BlockingIOError, ConnectionRefusedError):
+            pass
+        drain(time.monotonic() + interval)
+    drain(time.monotonic() + float(plan.get("listen", 0.2)))
+    print(json.dumps({"sent": sent, "received": dict(received), "acks": acks, "bytes_in": bytes_in}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1]))
