@@ -134,13 +134,16 @@ class PymavlinkCodec:
 
 
 def _enc_odometry(o: m.Odometry) -> Any:
-    q = m.yaw_to_quaternion(o.yaw) if o.roll == 0.0 and o.pitch == 0.0 else _euler_q(o)
+    q = m.yaw_to_quaternion(o.yaw) if o.roll == 0.0 and o.pitch == 0.0 and math.isfinite(o.yaw) \
+        else _euler_q(o)
     return mavlink2.MAVLink_odometry_message(
         _us(o.time_s), MAV_FRAME_LOCAL_NED, MAV_FRAME_BODY_FRD, o.x, o.y, o.z, q,
         o.u, o.v, o.w, o.p, o.q, o.r, _COV_UNKNOWN, _COV_UNKNOWN, 0, 0, 0)
 
 
 def _euler_q(o: m.Odometry) -> tuple[float, float, float, float]:
+    if not (math.isfinite(o.roll) and math.isfinite(o.pitch) and math.isfinite(o.yaw)):
+        return (math.nan,) * 4  # math.cos(inf) raises; a non-finite attitude goes out as "unknown"
     cr, sr = math.cos(o.roll / 2), math.sin(o.roll / 2)
     cp, sp = math.cos(o.pitch / 2), math.sin(o.pitch / 2)
     cy, sy = math.cos(o.yaw / 2), math.sin(o.yaw / 2)
