@@ -73,7 +73,9 @@ class PymavlinkCodec:
     def encode(self, msg: m.Message) -> bytes:
         if self.signer is not None:
             self.signer.before_send()
-        return _ENCODERS[type(msg)](msg).pack(self.mav)
+        data = _ENCODERS[type(msg)](msg).pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) & 0xFF  # pack() does not count; MAVLink.send() would
+        return data
 
     def decode(self, data: bytes, datagram: bool = False) -> list[m.Received]:
         """Every whole message in one datagram (or stream chunk), via parse_buffer.
@@ -126,11 +128,17 @@ class PymavlinkCodec:
 
     def _count_loss(self, src: tuple[int, int], seq: int) -> None:
         last = self._last_seq.get(src)
-        if last is not None:
-            gap = (seq - last - 1) & 0xFF
-            if gap < 128:  # a larger jump is a reordering or a restarted sender, not loss
-                self.stats.lost += gap
-        self._last_seq[src] = seq
+        if last is None:
+            self._last_seq[src] = seq
+            return
+        ahead = (seq - last) & 0xFF
+        if ahead == 0:
+            return  # a duplicate
+        if ahead < 128:
+            self.stats.lost += ahead - 1  # the sequence numbers skipped
+            self._last_seq[src] = seq
+        elif self.stats.lost:
+            self.stats.lost -= 1  # a late arrival, counted lost when it was overtaken
 
 
 def _enc_odometry(o: m.Odometry) -> Any:

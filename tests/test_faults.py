@@ -1,0 +1,261 @@
+"""Fault injection and failsafes: the injector itself; tracking in real time under 10 % loss and
+20 ms jitter; lockstep determinism under loss, duplication and reordering; the vehicle's
+failsafe and the autopilot's hold, each within its timeout plus one step; recovery from a
+stalled peer and from a vehicle restart."""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from autopilot.config import ControllerSettings
+from autopilot.study import SCENARIOS, run_in_process
+from link.faults import FaultError, FaultSpec, FaultyTransport
+from tests.procs import LineWatcher, free_port, one_line_error, run, start
+from tests.recordings import tlog_messages
+
+STEP_S = 1e-3  # one control period of wall time at speed 1 (dt = 1 ms)
+SCHED_S = 0.002  # the OS's wake-up latency on a loaded 2-core machine, measured below 1 ms when idle
+
+
+class Sink:
+    def __init__(self) -> None:
+        self.got: list[bytes] = []
+
+    def write(self, data: bytes) -> None:
+        self.got.append(data)
+
+    def close(self) -> None:
+        pass
+
+
+def datagrams(n: int) -> list[bytes]:
+    return [i.to_bytes(4, "big") for i in range(n)]
+
+
+# --- the injector ---------------------------------------------------------------------------
+def test_loss_and_duplication_rates_are_seeded_and_reproducible():
+    runs = []
+    for _ in range(2):
+        sink = Sink()
+        f = FaultyTransport(sink, FaultSpec(loss=0.1, duplicate=0.05, seed=7), "1/1")
+        for d in datagrams(20_000):
+            f.write(d)
+        runs.append(sink.got)
+        assert abs(f.stats.dropped / 20_000 - 0.1) < 0.01
+        assert abs(f.stats.duplicated / 20_000 - 0.05) < 0.006
+        assert f.stats.delivered == 20_000 - f.stats.dropped + f.stats.duplicated == len(sink.got)
+    assert runs[0] == runs[1]  # the same seed: the same drops and copies
+    other = Sink()
+    f = FaultyTransport(other, FaultSpec(loss=0.1, duplicate=0.05, seed=7), "1/191")
+    for d in datagrams(20_000):
+        f.write(d)
+    assert other.got != runs[0]  # the other side of the link draws its own stream
+
+
+def test_reordering_swaps_neighbours():
+    sink = Sink()
+    f = FaultyTransport(sink, FaultSpec(reorder=1.0), "x")
+    for d in datagrams(4):
+        f.write(d)
+    assert sink.got == [datagrams(4)[i] for i in (1, 0, 3, 2)]
+    f.write(b"last")
+    assert f.next_due() is not None and sink.got[-1] == datagrams(4)[2]  # held, for at most 50 ms
+    f.pump(time.monotonic() + 1.0)
+    assert sink.got[-1] == b"last"
+
+
+def test_delay_and_jitter_bound_each_release():
+    sink = Sink()
+    f = FaultyTransport(sink, FaultSpec(delay=0.5, jitter=0.1, seed=3), "x")
+    t0 = time.monotonic()
+    for d in datagrams(200):
+        f.write(d)
+    assert sink.got == []
+    due = sorted(t for t, _, _ in f._queue)
+    assert t0 + 0.5 <= due[0] and due[-1] <= time.monotonic() + 0.6
+    f.pump(t0 + 0.55)
+    early = len(sink.got)
+    assert 0 < early < 200  # jitter spreads the releases over [0.5, 0.6] s
+    f.pump(t0 + 0.7)
+    assert len(sink.got) == 200 and sorted(sink.got) == datagrams(200) and sink.got != datagrams(200)
+
+
+@pytest.mark.parametrize("flags, match", [
+    (["--fault-loss", "1.5"], "--fault-loss is a probability in \\[0, 1\\], got 1.5"),
+    (["--fault-jitter", "-0.1"], "--fault-jitter must be between 0 and 10 s"),
+    (["--fault-duplicate", "nan"], "--fault-duplicate is a probability"),
+])
+def test_bad_fault_flags_refused_with_one_line(flags, match):
+    import re
+
+    proc = run("plant_sim", *flags, "--check", timeout=60)
+    assert proc.returncode == 2 and re.search(match, one_line_error(proc.stderr, "auv-sim"))
+    with pytest.raises(FaultError):
+        FaultSpec(loss=-0.1)
+
+
+# --- runs -------------------------------------------------------------------------------------
+def test_realtime_tracking_under_10_percent_loss_and_20_ms_jitter(tmp_path):
+    proc = run("autopilot.hil", "--mode", "realtime", "--duration", "6", "--fault-loss", "0.1",
+               "--fault-jitter", "0.02", "--fault-seed", "1", "--run-dir", str(tmp_path), timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads((tmp_path / "summary.json").read_text())
+    ap_faults, veh_faults = s["link"]["faults"], s["vehicle"]["link"]["faults"]
+    print(f"\nloss 10 % + jitter 20 ms, real time: RMS e_y {s['rms_e_y']:.4g} m (peak {s['peak_e_y']:.4g}), "
+          f"RMS e_psi {s['rms_e_psi']:.4g} rad (peak {s['peak_e_psi']:.4g}) after 2 s; {s['steps']} control "
+          f"steps; dropped {veh_faults['dropped']}/{veh_faults['offered']} telemetry, "
+          f"{ap_faults['dropped']}/{ap_faults['offered']} commands; stale refused: autopilot "
+          f"{s['safety']['refused'].get('stale', 0)}, vehicle {s['vehicle']['refused']['stale']}")
+    assert 0.08 < veh_faults["dropped"] / veh_faults["offered"] < 0.12
+    assert 0.07 < ap_faults["dropped"] / ap_faults["offered"] < 0.13
+    # Clean real-time runs on this machine: RMS e_y 0.007-0.009 m, peak 0.039 m; RMS e_psi 0.002 rad.
+    assert s["rms_e_y"] < 0.03 and s["peak_e_y"] < 0.1, s
+    assert s["rms_e_psi"] < 0.03 and s["peak_e_psi"] < 0.1, s
+    assert s["vehicle"]["failsafes"] == 0 and s["vehicle"]["nonfinite_state_values"] == 0
+
+
+def test_lockstep_is_deterministic_under_loss_duplication_and_reordering(tmp_path):
+    duration = 1.0
+    proc = run("autopilot.hil", "--duration", str(duration), "--fault-loss", "0.02",
+               "--fault-duplicate", "0.05", "--fault-reorder", "0.05", "--fault-seed", "4",
+               "--lockstep-resend", "0.01", "--run-dir", str(tmp_path), timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["link"]["faults"]["dropped"] > 0 and s["vehicle"]["link"]["faults"]["duplicated"] > 0
+    _, core, _ = run_in_process(SCENARIOS[0], ControllerSettings(lambda1=5.0), duration, 1e-3)
+    expected = core.trace()
+    with np.load(tmp_path / "autopilot_trace.npz") as got:
+        for name in ("t", "y", "psi", "e_y", "e_psi", "alpha_s", "alpha_b"):
+            np.testing.assert_allclose(got[name], expected[name], rtol=1e-12, atol=1e-12, err_msg=name)
+
+
+def _pair(tmp_path, sim_args, ap_args, duration):
+    port = free_port()
+    ap = start("autopilot", "--connect", f"udpin:127.0.0.1:{port}", "--run-dir", str(tmp_path / "ap"),
+               "--duration", str(duration), "--progress", "0.5", "--tlog", str(tmp_path / "autopilot.tlog"),
+               *ap_args)
+    sim = start("plant_sim", "--connect", f"udpout:127.0.0.1:{port}", "--duration", str(duration),
+                "--tlog", str(tmp_path / "vehicle.tlog"), "--summary", str(tmp_path / "vehicle.json"),
+                "--trace", str(tmp_path / "vehicle_trace.npz"), *sim_args)
+    return port, ap, sim, LineWatcher(ap), LineWatcher(sim)
+
+
+def wait_until(condition, timeout: float, poll: float = 0.02) -> None:
+    """Until condition() holds (re-checked every `poll` s), at most `timeout` s; else fail."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"condition not met within {timeout} s")
+        time.sleep(poll)
+
+
+def _neutral(msgs):
+    return [x for x in msgs if x.get_type() == "SET_ACTUATOR_CONTROL_TARGET" and x.get_srcComponent() == 191
+            and x.controls[0] == x.controls[1] == 0.0]
+
+
+def _reap(*procs):
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGCONT)
+            p.kill()
+            p.wait(10)
+
+
+def test_vehicle_failsafe_within_timeout_plus_one_step_and_recovery(tmp_path):
+    timeout = 0.3
+    _, ap, sim, ap_err, sim_err = _pair(
+        tmp_path, ["--mode", "realtime", "--failsafe-timeout", str(timeout)], [], 5.0)
+    try:
+        ap_err.wait_for("model time", timeout=30)
+        ap.send_signal(signal.SIGSTOP)  # the controller freezes: no heartbeat, no command
+        sim_err.wait_for("failsafe: controller link lost", timeout=10)
+        ap.send_signal(signal.SIGCONT)
+        sim_err.wait_for("failsafe cleared", timeout=10)
+        assert ap.wait(timeout=30) == 0, ap_err.rest()
+        assert sim.wait(timeout=30) == 0, sim_err.rest()
+    finally:
+        _reap(ap, sim)
+    v = json.loads((tmp_path / "vehicle.json").read_text())
+    (latency,) = v["failsafe_latency_s"]
+    step = v["step_wall_s"]
+    msgs = tlog_messages(tmp_path / "vehicle.tlog")
+    heard = [x._timestamp for x in msgs if x.get_srcComponent() == 191]
+    fs = next(x._timestamp for x in msgs if x.get_type() == "STATUSTEXT" and "failsafe:" in x.text)
+    silence = fs - max(t for t in heard if t < fs)
+    print(f"\nvehicle failsafe: {latency * 1e3:.2f} ms after the controller's last word (vehicle clock), "
+          f"{silence * 1e3:.2f} ms by the tlog; bound timeout + one step = {(timeout + step) * 1e3:.1f} ms")
+    assert timeout < latency <= timeout + step + SCHED_S
+    assert timeout < silence <= timeout + step + SCHED_S + 0.002  # tlog stamps are taken at each poll
+    # Neutral from the failsafe on, control back after it cleared.
+    cleared = next(x._timestamp for x in msgs if x.get_type() == "STATUSTEXT" and "cleared" in x.text)
+    outputs = [(x._timestamp, x.actuator[0], x.actuator[1]) for x in msgs
+               if x.get_type() == "ACTUATOR_OUTPUT_STATUS"]
+    assert all(a == b == 0.0 for t, a, b in outputs if fs < t < cleared)
+    assert any(a != 0.0 for t, a, _ in outputs if t > cleared + 0.05)
+    s = json.loads((tmp_path / "ap" / "summary.json").read_text())
+    # The autopilot, thawed, found a backlog: it skipped to the newest state and restarted its time base.
+    assert s["safety"]["resyncs"] >= 1 and s["safety"]["refused"].get("skipped", 0) > 0
+    assert s["t_end_s"] > 4.99
+
+
+def test_autopilot_holds_then_commands_neutral_within_timeout_plus_one_step(tmp_path):
+    hold = 0.2
+    _, ap, sim, ap_err, sim_err = _pair(tmp_path, ["--mode", "realtime"], ["--hold-timeout", str(hold)], 4.0)
+    try:
+        ap_err.wait_for("model time", timeout=30)
+        sim.send_signal(signal.SIGSTOP)  # the vehicle freezes: telemetry stops
+        ap_err.wait_for("rudders neutral until it returns", timeout=10)
+        wait_until(lambda: len(_neutral(tlog_messages(tmp_path / "autopilot.tlog"))) >= 3, timeout=10)
+        sim.send_signal(signal.SIGCONT)
+        ap_err.wait_for("telemetry regained", timeout=10)
+        assert ap.wait(timeout=30) == 0, ap_err.rest()
+        assert sim.wait(timeout=30) == 0, sim_err.rest()
+    finally:
+        _reap(ap, sim)
+    s = json.loads((tmp_path / "ap" / "summary.json").read_text())
+    (latency,) = s["safety"]["hold_latency_s"]
+    msgs = tlog_messages(tmp_path / "autopilot.tlog")
+    neutral = next(x for x in _neutral(msgs))
+    last_state = max(x._timestamp for x in msgs
+                     if x.get_type() == "ODOMETRY" and x._timestamp < neutral._timestamp)
+    by_tlog = neutral._timestamp - last_state
+    print(f"\nautopilot hold: neutral {latency * 1e3:.2f} ms after the last telemetry (autopilot clock), "
+          f"{by_tlog * 1e3:.2f} ms by its tlog; bound hold + one step = {(hold + STEP_S) * 1e3:.1f} ms; "
+          f"{s['safety']['neutral_sent']} neutral commands while the vehicle was frozen")
+    assert hold < latency <= hold + STEP_S + SCHED_S
+    assert hold < by_tlog <= hold + STEP_S + SCHED_S + 0.002
+    assert s["safety"]["neutral_sent"] >= 3  # repeated every 50 ms while the silence lasted
+    v = json.loads((tmp_path / "vehicle.json").read_text())
+    assert v["failsafes"] == 0 and v["clock_reanchors"] >= 1  # thawed, it went on from now
+    assert s["t_end_s"] > 3.99
+
+
+@pytest.mark.parametrize("mode", ["realtime", "lockstep"])
+def test_vehicle_restart_is_detected_and_the_run_completes(tmp_path, mode):
+    port, ap, sim, ap_err, _ = _pair(tmp_path, ["--mode", mode], [], 3.0)
+    second = None
+    try:
+        ap_err.wait_for("model time 1.5", timeout=30)
+        sim.kill()  # kill -9: the vehicle's computer reboots
+        sim.wait(10)
+        second = start("plant_sim", "--connect", f"udpout:127.0.0.1:{port}", "--duration", "3.0",
+                       "--mode", mode, "--summary", str(tmp_path / "second.json"))
+        second_err = LineWatcher(second)
+        ap_err.wait_for("vehicle restarted", timeout=20)
+        assert ap.wait(timeout=60) == 0, ap_err.rest()
+        assert second.wait(timeout=60) == 0, second_err.rest()
+    finally:
+        _reap(ap, sim, *([second] if second else []))
+    s = json.loads((tmp_path / "ap" / "summary.json").read_text())
+    print(f"\nrestart ({mode}): detected {s['safety']['vehicle_restarts']}, holds {s['safety']['holds']}, "
+          f"second vehicle ran to {json.loads((tmp_path / 'second.json').read_text())['t_end_s']:.3f} s")
+    assert s["safety"]["vehicle_restarts"] == 1
+    second_summary = json.loads((tmp_path / "second.json").read_text())
+    assert second_summary["accepted"]["commands"] == 2  # re-armed, then disarmed at the end
+    assert s["t_end_s"] > 2.99  # controlled the second vehicle to the end
