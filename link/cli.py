@@ -35,22 +35,20 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
 
 
-_deferred: list[str] = []  # signals that arrived while recordings were being finished
-_deferring = False
+_deferring = False  # the program is finishing its recordings: signals no longer interrupt
 _stopped: str | None = None  # the first signal's name
 
 
 def _raise_interrupted(signum: int, frame: object) -> None:
-    # Once: a second signal during the clean-up must not cut a recording short.
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Once: a second signal during the clean-up must not cut a recording short. The handler
+    # stays installed (switching to SIG_IGN here races with a signal already pending at the
+    # C level, which Python then reports as "ignored due to race condition" on stderr).
     global _stopped
-    name = signal.Signals(signum).name
-    _stopped = _stopped or name
-    if _deferring:
-        _deferred.append(name)
+    if _stopped is not None or _deferring:
+        _stopped = _stopped or signal.Signals(signum).name
         return
-    raise Interrupted(name)
+    _stopped = signal.Signals(signum).name
+    raise Interrupted(_stopped)
 
 
 def raise_if_stopped() -> None:
@@ -82,8 +80,8 @@ def run_main(prog: str, body: Callable[[], int]) -> int:
     install_signal_handlers()
     try:
         code = body()
-        if _deferred:
-            raise Interrupted(_deferred[0])
+        if _stopped is not None:
+            raise Interrupted(_stopped)
         return code
     except Interrupted as e:
         print(f"{prog}: stopped by {e}", file=sys.stderr)
