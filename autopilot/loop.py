@@ -41,6 +41,7 @@ from link.watch import Periodic
 log = logging.getLogger(__name__)
 VEHICLE_TYPES = {m.MAV_TYPE_SUBMARINE, 10, 11, 1, 2}  # submarine, ground rover, boat, fixed wing, quad
 REBOOT_BACKSTEP_S = 1.0  # model s: telemetry time going back further than this is a vehicle restart
+REBOOT_BACKSTEP_US = round(REBOOT_BACKSTEP_S * 1e6)
 NEUTRAL_PERIOD_S = 0.05  # wall s between neutral commands while telemetry is lost
 RESYNC_GAP_STEPS = 25  # control periods of model time missing: the controller's time base restarts
 VEHICLE_COUNTERS = ("errors_comm", "signing", "authority", "values", "failsafes")  # its SYS_STATUS
@@ -71,13 +72,6 @@ class LinkHealth:
     window_steps: int = 0
     compute_s: float = 0.0  # telemetry arrival -> command sent, summed
     step_intervals: array = field(default_factory=lambda: array("d"))  # wall s between states, 8 B each
-
-
-@dataclass(slots=True)
-class _State:
-    stamp: int
-    meas: Measurement
-    north: float
 
 
 def _resync(core: AutopilotCore) -> None:
@@ -113,6 +107,7 @@ class ControlLoop:
         self._rearm = False
         self._resend_due = False
         self.neutral_sent = 0
+        self._resync_gap_us = RESYNC_GAP_STEPS * core.dt_nominal * 1e6
         self.vehicle_counts: dict[str, int] = {}
 
     # --- connection and arming --------------------------------------------------------
@@ -157,75 +152,88 @@ class ControlLoop:
         self.refused[f"implausible/{problem}"] += 1
 
     def _dispatch(self, received: list[m.Received], control: bool = True) -> None:
-        newest: _State | None = None
+        # The per-step path (one ODOMETRY from the vehicle) comes first and is written for speed:
+        # type() rather than isinstance, states as plain tuples (stamp, measurement, north).
+        newest: tuple[int, Measurement, float] | None = None
+        heard = False
+        vsys, vcomp = self.vehicle or (-1, -1)
         for rx in received:
-            if (rx.system, rx.component) != self.vehicle:
+            if rx.system != vsys or rx.component != vcomp:
                 self.refused["foreign"] += 1
                 continue
             msg = rx.msg
-            state: _State | None = None
-            if isinstance(msg, m.Odometry):
+            kind = type(msg)
+            state = None
+            if kind is m.Odometry:
                 self._odometry_seen = True
                 problem = sanity.odometry_problem(msg)
                 if problem is not None:
                     self._implausible(problem)
                     continue
                 stamp = rx.time_usec if rx.time_usec is not None else round(msg.time_s * 1e6)
-                state = _State(stamp, measurement_from_odometry(msg), msg.x)
-            elif isinstance(msg, m.Attitude):
+                state = (stamp, measurement_from_odometry(msg), msg.x)
+            elif kind is m.Attitude:
                 problem = sanity.attitude_problem(msg)
                 if problem is not None:
                     self._implausible(problem)
                     continue
                 self._attitude = msg
-            elif isinstance(msg, m.LocalPositionNed):
+            elif kind is m.LocalPositionNed:
                 problem = sanity.local_position_problem(msg)
                 if problem is not None:
                     self._implausible(problem)
                     continue
                 if not self._odometry_seen and self._attitude is not None:
-                    state = _State(round(msg.time_s * 1e6), measurement_from_ned(self._attitude, msg), msg.x)
-            elif isinstance(msg, m.ActuatorOutputs):
-                self._on_outputs(msg)
-            elif isinstance(msg, m.CommandAck):
-                self._acks[msg.command] = msg.result
-            elif isinstance(msg, m.StatusText):
-                self.tel.event(self.t, msg.text, "WARN" if msg.severity <= m.MAV_SEVERITY_WARNING else "INFO")
-                log.info("vehicle says: %s", msg.text)
-            elif isinstance(msg, m.Heartbeat):
-                self.vehicle_armed = msg.armed
-            elif isinstance(msg, m.SysStatus):
-                self._on_sys_status(msg)
+                    state = (round(msg.time_s * 1e6), measurement_from_ned(self._attitude, msg), msg.x)
+            else:
+                self._on_other(msg)
             if state is not None:
-                self.heard = time.monotonic()
+                heard = True
                 if control:
                     newest = self._classify(state, newest)
+        if heard:
+            self.heard = now = time.monotonic()
         if newest is not None:
-            self._on_state(newest)
-        elif control and self._resend_due and self._last_command is not None:
-            self.link.send(self._last_command)  # the vehicle said a state again: our answer was lost
-        self._resend_due = False
+            self._on_state(newest, now)
+        elif self._resend_due:
+            if control and self._last_command is not None:
+                self.link.send(self._last_command)  # the vehicle said a state again: our answer was lost
+            self._resend_due = False
 
-    def _classify(self, s: _State, newest: _State | None) -> _State | None:
+    def _on_other(self, msg: m.Message) -> None:
+        if isinstance(msg, m.ActuatorOutputs):
+            self._on_outputs(msg)
+        elif isinstance(msg, m.CommandAck):
+            self._acks[msg.command] = msg.result
+        elif isinstance(msg, m.StatusText):
+            self.tel.event(self.t, msg.text, "WARN" if msg.severity <= m.MAV_SEVERITY_WARNING else "INFO")
+            log.info("vehicle says: %s", msg.text)
+        elif isinstance(msg, m.Heartbeat):
+            self.vehicle_armed = msg.armed
+        elif isinstance(msg, m.SysStatus):
+            self._on_sys_status(msg)
+
+    def _classify(self, s: tuple[int, Measurement, float],
+                  newest: tuple[int, Measurement, float] | None) -> tuple[int, Measurement, float] | None:
         """The newest new state of a poll; stale ones counted, repeats marked for a resend."""
-        last = newest.stamp if newest is not None else self._last_stamp
-        if s.stamp < last - round(REBOOT_BACKSTEP_S * 1e6):
-            self._on_restart(last, s)
+        stamp = s[0]
+        last = newest[0] if newest is not None else self._last_stamp
+        if stamp > last:
+            if newest is not None:
+                self.refused["skipped"] += 1  # overtaken within the same poll
             return s
-        if s.stamp < last:
+        if stamp < last - REBOOT_BACKSTEP_US:
+            self._on_restart(last, s[1])
+            return s
+        if stamp < last:
             self.refused["stale"] += 1
-            return newest
-        if s.stamp == last:
-            if newest is None:
-                self._resend_due = True
-            return newest
-        if newest is not None:
-            self.refused["skipped"] += 1  # overtaken within the same poll
-        return s
+        elif newest is None:
+            self._resend_due = True  # the same stamp again
+        return newest
 
-    def _on_restart(self, last: int, s: _State) -> None:
+    def _on_restart(self, last: int, meas: Measurement) -> None:
         self.restarts += 1
-        text = f"vehicle restarted: its time went from {last * 1e-6:.3f} s back to {s.meas.t:.3f} s"
+        text = f"vehicle restarted: its time went from {last * 1e-6:.3f} s back to {meas.t:.3f} s"
         log.warning(text)
         self.tel.event(self.t, text, "WARN")
         self._last_stamp = -1
@@ -245,10 +253,9 @@ class ControlLoop:
             self.vehicle_counts = counts
             self.tel.scalars(self.t, {f"vehicle/refused/{k}": float(v) for k, v in counts.items()})
 
-    def _on_state(self, s: _State) -> None:
-        stamp, meas = s.stamp, s.meas
-        arrived = time.monotonic()
-        if self._last_stamp >= 0 and stamp - self._last_stamp > RESYNC_GAP_STEPS * self.core.dt_nominal * 1e6:
+    def _on_state(self, s: tuple[int, Measurement, float], arrived: float) -> None:
+        stamp, meas, north = s
+        if stamp - self._last_stamp > self._resync_gap_us and self._last_stamp >= 0:
             self.resyncs += 1
             _resync(self.core)  # telemetry came back after a gap: no law integrates across it
             log.info("telemetry gap of %.3f s of model time; time base re-synchronised",
@@ -268,7 +275,7 @@ class ControlLoop:
             alpha_s = alpha_b = 0.0
         self._last_command = self.act.command(stamp, alpha_s, alpha_b)
         self.link.send(self._last_command)
-        self._record(meas, s.north, alpha_s, alpha_b, arrived)
+        self._record(meas, north, alpha_s, alpha_b, arrived)
 
     def _record(self, meas: Measurement, north: float, alpha_s: float, alpha_b: float,
                 arrived: float) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import signal
 import sys
 from collections.abc import Callable
@@ -20,7 +21,8 @@ class Interrupted(BaseException):  # a signal, not an error
 
     A BaseException, as KeyboardInterrupt is: raised from a signal handler it can land in
     any code, and `except Exception` there (logging's emit, a parser's guard) must not
-    swallow it. `raise_if_stopped`, called on every endpoint poll, is the backstop.
+    swallow it. In a process with an endpoint the handler only notes the signal and
+    `raise_if_stopped`, called on every endpoint poll, raises it (see stop_at_safe_points).
     """
 
 
@@ -37,6 +39,8 @@ class OneLineParser(argparse.ArgumentParser):
 
 _deferring = False  # the program is finishing its recordings: signals no longer interrupt
 _stopped: str | None = None  # the first signal's name
+_safe_points = False  # stop only where a loop polls its endpoint, never in the middle of a step
+wakeup_fd: int | None = None  # readable once a signal has come (signal.set_wakeup_fd), for select()
 
 
 def _raise_interrupted(signum: int, frame: object) -> None:
@@ -48,11 +52,32 @@ def _raise_interrupted(signum: int, frame: object) -> None:
         _stopped = _stopped or signal.Signals(signum).name
         return
     _stopped = signal.Signals(signum).name
-    raise Interrupted(_stopped)
+    if not _safe_points:
+        raise Interrupted(_stopped)
+
+
+def stop_at_safe_points() -> None:
+    """Signals stop the program at its next endpoint poll instead of wherever it is.
+
+    A process with an endpoint polls it between steps (every loop of both programs does,
+    and each wait is bounded and woken by the signal through `wakeup_fd`), so a stop never
+    falls between a step's trace row and its recording row: the summary and the .rrd agree.
+    """
+    global _safe_points, wakeup_fd
+    if _safe_points:
+        return
+    try:
+        r, w = os.pipe()
+        os.set_blocking(r, False)
+        os.set_blocking(w, False)
+        signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+    except (ValueError, OSError):  # not the main thread (a test harness): keep raising at once
+        return
+    _safe_points, wakeup_fd = True, r
 
 
 def raise_if_stopped() -> None:
-    """Raise Interrupted if a signal came and was lost on its way (swallowed by a bare except)."""
+    """Raise Interrupted if a signal has come (and the program is not finishing its records)."""
     if _stopped is not None and not _deferring:
         raise Interrupted(_stopped)
 
@@ -67,9 +92,14 @@ def defer_signals() -> None:
     _deferring = True
 
 
+_installed = False  # run_main's handlers are in place (a program, not a test harness)
+
+
 def install_signal_handlers() -> None:
+    global _installed
     signal.signal(signal.SIGTERM, _raise_interrupted)
     signal.signal(signal.SIGINT, _raise_interrupted)
+    _installed = True
 
 
 def run_main(prog: str, body: Callable[[], int]) -> int:

@@ -67,7 +67,7 @@ class PymavlinkCodec:
         self.signer = Signer(signing, self.mav) if signing is not None else None
         self.stats = CodecStats()
         self._last_seq: dict[tuple[int, int], int] = {}
-        self.frames: list[bytes] | None = None  # when a list, decode() appends each well-formed frame
+        self.frames: list[bytearray] | None = None  # when a list, decode() appends each well-formed frame
         self.well_formed = 0  # well-formed frames in the last decode() (signed or not, known or not)
 
     def encode(self, msg: m.Message) -> bytes:
@@ -78,33 +78,39 @@ class PymavlinkCodec:
         return data
 
     def decode(self, data: bytes, datagram: bool = False) -> list[m.Received]:
-        """Every whole message in one datagram (or stream chunk), via parse_buffer.
+        """Every whole message in one datagram (or stream chunk), as parse_buffer would give them.
 
         A datagram is parsed on its own: one that ends inside a frame is counted as truncated
         and its tail discarded, so it cannot swallow the start of the next datagram.
         """
         parser = self._parser
+        raw: list[Any] = []
         try:
-            raw = parser.parse_buffer(data) or []
+            # parse_buffer, without its last parse_char(b"") when the first frame used every
+            # byte (the usual datagram: one frame), which saves a pass through the parser.
+            pm = parser.parse_char(data)
+            if pm is not None:
+                raw.append(pm)
+                while parser.buf and (pm := parser.parse_char(b"")) is not None:
+                    raw.append(pm)
         except Exception:  # pymavlink raises several kinds on hostile input; none may escape
             self.stats.bad += 1
-            raw = []
         if datagram and parser.buf:
             self.stats.truncated += 1
             parser.buf, parser.buf_index, parser.expected_length = bytearray(), 0, _MIN_FRAME
         out: list[m.Received] = []
-        stats = self.stats
+        stats, frames, signer = self.stats, self.frames, self.signer
         well_formed = 0
         for pm in raw:
-            name = pm.get_type()
+            name = pm._type  # get_type(), without the call
             if name == "BAD_DATA":
                 stats.bad += 1
                 continue
             well_formed += 1
-            if self.frames is not None:
-                self.frames.append(bytes(pm.get_msgbuf()))
-            if self.signer is not None:
-                verdict = self.signer.check(pm.get_msgbuf())
+            if frames is not None:
+                frames.append(pm._msgbuf)
+            if signer is not None:
+                verdict = signer.check(pm._msgbuf)
                 if verdict is not None:
                     setattr(stats, verdict, getattr(stats, verdict) + 1)
                     stats.last_rejected_from = (pm.get_srcSystem(), pm.get_srcComponent())
@@ -120,8 +126,9 @@ class PymavlinkCodec:
                 continue
             stats.decoded += 1
             stats.by_type[name] = stats.by_type.get(name, 0) + 1
-            src = (pm.get_srcSystem(), pm.get_srcComponent())
-            self._count_loss(src, pm.get_seq())
+            header = pm._header
+            src = (header.srcSystem, header.srcComponent)
+            self._count_loss(src, header.seq)
             out.append(m.Received(msg, src[0], src[1], getattr(pm, "time_usec", None)))
         self.well_formed = well_formed
         return out
@@ -160,7 +167,8 @@ def _euler_q(o: m.Odometry) -> tuple[float, float, float, float]:
 
 
 def _dec_odometry(pm: Any) -> m.Odometry:
-    norm2 = sum(c * c for c in pm.q)
+    w, x, y, z = pm.q
+    norm2 = w * w + x * x + y * y + z * z
     if not 0.81 <= norm2 <= 1.21:  # |q| outside [0.9, 1.1] (or NaN): no attitude, not a guess
         roll = pitch = yaw = math.nan
     else:

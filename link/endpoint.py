@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 import select
 import time
 from pathlib import Path
@@ -37,11 +39,14 @@ class Endpoint:
         self.faulty = FaultyTransport(self.raw, faults, f"{system}/{component}") if faults else None
         self.transport: Any = self.faulty or self.raw
         self.datagram = bool(getattr(self.raw, "datagram", False))
+        self._heard = self.raw.heard if self.datagram and getattr(self.raw, "listen", False) else None
         self.codec = PymavlinkCodec(system, component, signing)
         self.tlog = TlogWriter(tlog) if tlog is not None else None
         if self.tlog is not None:
             self.codec.frames = []
         self.signing = signing is not None
+        if cli._installed:
+            cli.stop_at_safe_points()  # a program's endpoint: stop between steps, not inside one
         self.sent = 0
         self.received_datagrams = 0
         self.oversize = 0
@@ -78,24 +83,27 @@ class Endpoint:
         if self.faulty is not None:
             self.faulty.pump()
         out: list[Received] = []
-        transport, codec, datagram = self.raw, self.codec, self.datagram
+        recv, codec, datagram, heard = self.raw.recv, self.codec, self.datagram, self._heard
+        decode, frames, tlog = codec.decode, codec.frames, self.tlog
+        n = 0
         for _ in range(MAX_DATAGRAMS_PER_POLL):
-            data = transport.recv()
+            data = recv()
             if not data:
                 break
-            self.received_datagrams += 1
+            n += 1
             if datagram and len(data) > MAX_DATAGRAM_BYTES:
                 self.oversize += 1
                 continue
-            got = codec.decode(data, datagram)
-            frames = codec.frames
+            got = decode(data, datagram)
             if frames:
                 for frame in frames:
-                    self.tlog.write(frame)  # type: ignore[union-attr]
+                    tlog.write(frame)  # type: ignore[union-attr]
                 frames.clear()
-            if datagram and codec.well_formed:
-                transport.heard()  # a MAVLink peer (udpin): telemetry goes to it too
-            out.extend(got)
+            if heard is not None and codec.well_formed:
+                heard()  # a MAVLink peer (udpin): telemetry goes to it too
+            if got:
+                out.extend(got)
+        self.received_datagrams += n
         return out
 
     def wait(self, timeout: float) -> bool:
@@ -104,8 +112,14 @@ class Endpoint:
             due = self.faulty.next_due()
             if due is not None:
                 timeout = min(timeout, due - time.monotonic())
-        readable, _, _ = select.select([self.raw.fileno()], [], [], max(timeout, 0.0))
-        return bool(readable)
+        fds = [self.raw.fileno()] if cli.wakeup_fd is None else [self.raw.fileno(), cli.wakeup_fd]
+        readable, _, _ = select.select(fds, [], [], max(timeout, 0.0))
+        if cli._stopped is not None:
+            if cli.wakeup_fd is not None:
+                with contextlib.suppress(OSError):
+                    os.read(cli.wakeup_fd, 512)  # drained, so a program finishing up does not spin
+            cli.raise_if_stopped()
+        return bool(readable) and self.raw.fileno() in readable
 
     def receive(self, timeout: float) -> list[Received]:
         """poll(), waiting up to `timeout` seconds for the first datagram."""

@@ -35,11 +35,10 @@ class TlogWriter:
         try:
             written = os.write(self._fd, record)
         except OSError as e:
-            written, reason = -1, e.strerror
-        else:
-            reason = "short write"
+            self._give_up(e.strerror)
+            return
         if written != len(record):
-            self._give_up(reason)
+            self._give_up("short write")
             return
         self._size += written
         self.records += 1

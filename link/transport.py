@@ -13,7 +13,6 @@ here a port in use is an error that says so. TCP and serial go through pymavlink
 
 from __future__ import annotations
 
-import contextlib
 import errno
 import os
 import socket
@@ -60,6 +59,7 @@ class UdpTransport:
         self.target: tuple[str, int] | None = None
         self.heard_peers: OrderedDict[tuple[str, int], None] = OrderedDict()
         self.last_addr: tuple[str, int] | None = None
+        self._latest: tuple[str, int] | None = None  # the most recently heard peer, already at the end
         try:
             if listen:
                 self.sock.bind((host, port))
@@ -93,8 +93,9 @@ class UdpTransport:
     def heard(self) -> None:
         """The last datagram was MAVLink: remember its sender as a peer (udpin only)."""
         addr = self.last_addr
-        if not self.listen or addr is None:
+        if not self.listen or addr is None or addr == self._latest:
             return
+        self._latest = addr
         peers = self.heard_peers
         if addr in peers:
             peers.move_to_end(addr)
@@ -104,13 +105,19 @@ class UdpTransport:
             peers.popitem(last=False)
 
     def write(self, data: bytes) -> None:
-        # A peer gone or a full buffer loses this datagram, as UDP may.
+        # A peer gone or a full buffer loses this datagram, as UDP may. (try/except rather
+        # than contextlib.suppress: this runs for every datagram, and try costs nothing.)
+        sendto = self.sock.sendto
         if self.target is not None:
-            with contextlib.suppress(BlockingIOError, ConnectionRefusedError):
-                self.sock.sendto(data, self.target)
+            try:  # noqa: SIM105
+                sendto(data, self.target)
+            except (BlockingIOError, ConnectionRefusedError):
+                pass
         for addr in self.heard_peers:
-            with contextlib.suppress(BlockingIOError, ConnectionRefusedError):
-                self.sock.sendto(data, addr)
+            try:  # noqa: SIM105
+                sendto(data, addr)
+            except (BlockingIOError, ConnectionRefusedError):
+                pass
 
     def fileno(self) -> int:
         return self.sock.fileno()

@@ -167,7 +167,8 @@ class Vehicle:
         self.failsafe = False
         self.failsafe_latencies: list[float] = []  # wall s from the controller's last word to neutral
         self.refused: Counter[str] = Counter()
-        self.accepted: Counter[str] = Counter()  # "commands", "targets" from the controller
+        self.accepted_commands = 0  # from the controller (ints, not a Counter: this is per step)
+        self.accepted_targets = 0
         self._reported: dict[str, int] = {}
         self._next_report: dict[str, float] = {}
         self.heartbeat = Periodic(1.0)
@@ -178,6 +179,12 @@ class Vehicle:
         self.full_scale = plant.params.rudders.full_scale
         self.reanchors = 0
         self.started = now
+        self._system_ids = (0, endpoint.codec.system)  # what "addressed to us" means: ours, or broadcast
+        self._component_ids = (0, endpoint.codec.component)
+
+    @property
+    def accepted(self) -> dict[str, int]:
+        return {"commands": self.accepted_commands, "targets": self.accepted_targets}
 
     @property
     def rejected(self) -> int:
@@ -188,26 +195,23 @@ class Vehicle:
     # --- what comes in -------------------------------------------------------------
     def handle(self, rx: m.Received, now: float) -> None:
         msg = rx.msg
-        if isinstance(msg, m.Heartbeat):
-            if (rx.system, rx.component) == self.controller:
+        kind = type(msg)  # not isinstance with a union: this runs for every command
+        if kind is m.Heartbeat:
+            if rx.system == self.controller[0] and rx.component == self.controller[1]:
                 self.watch.feed(now)
-        elif isinstance(msg, m.CommandLong | m.ActuatorTarget):
-            if not self._addressed(msg.target_system, msg.target_component):
+        elif kind is m.ActuatorTarget or kind is m.CommandLong:
+            if not (msg.target_system in self._system_ids and msg.target_component in self._component_ids):
                 self.refused["not_addressed"] += 1
-            elif (rx.system, rx.component) != self.controller:
+            elif rx.system != self.controller[0] or rx.component != self.controller[1]:
                 self._refuse("not_controller", now, rx)
                 if isinstance(msg, m.CommandLong):
                     self._ack(msg.command, m.MAV_RESULT_DENIED, rx)
-            elif isinstance(msg, m.CommandLong):
-                self.watch.feed(now)
+            elif kind is m.CommandLong:
+                self.watch.last_heard = now
                 self._on_command(msg, rx, now)
             else:
-                self.watch.feed(now)
+                self.watch.last_heard = now
                 self._on_target(msg, now)
-
-    def _addressed(self, target_system: int, target_component: int) -> bool:
-        c = self.link.codec
-        return target_system in (0, c.system) and target_component in (0, c.component)
 
     def _on_command(self, cmd: m.CommandLong, rx: m.Received, now: float) -> None:
         if cmd.command != m.MAV_CMD_COMPONENT_ARM_DISARM:
@@ -222,7 +226,7 @@ class Vehicle:
         self.armed = p1 == 1.0
         if not self.armed:
             self.command = (0.0, 0.0)
-        self.accepted["commands"] += 1
+        self.accepted_commands += 1
         self._ack(cmd.command, m.MAV_RESULT_ACCEPTED, rx)
         self.say(m.MAV_SEVERITY_INFO, "armed" if self.armed else "disarmed")
 
@@ -241,19 +245,19 @@ class Vehicle:
             self.refused["disarmed"] += 1
             return
         c_s, c_b = tgt.controls[m.RUDDER_STERN], tgt.controls[m.RUDDER_BOW]
-        if not (-1.0 <= c_s <= 1.0 and -1.0 <= c_b <= 1.0):
+        if c_s > 1.0 or c_s < -1.0 or c_b > 1.0 or c_b < -1.0:
             self.refused["clamped"] += 1  # applied, clamped to full scale
         if self.cfg.mode == "lockstep":
             if tgt.time_usec == self.awaited:
                 self.arrived = alpha
-                self.accepted["targets"] += 1
+                self.accepted_targets += 1
         else:
             stamp = tgt.time_usec if tgt.time_usec is not None else -1
             if stamp < self.command_stamp:
                 self.refused["stale"] += 1  # overtaken on the way (reordering)
                 return
             self.command, self.command_stamp = alpha, stamp
-            self.accepted["targets"] += 1
+            self.accepted_targets += 1
 
     def _refuse(self, kind: str, now: float, rx: m.Received | None = None) -> None:
         self.refused[kind] += 1
@@ -342,10 +346,11 @@ class Vehicle:
 
     # --- time ------------------------------------------------------------------------
     def _pump(self, timeout: float) -> None:
-        now = time.monotonic()
-        for rx in self.link.receive(timeout):
+        received = self.link.receive(timeout)
+        now = time.monotonic()  # after the wait: the time these arrived, not when we began waiting
+        for rx in received:
             self.handle(rx, now)
-        self.housekeeping(time.monotonic())
+        self.housekeeping(now)
 
     def _done(self) -> bool:
         d = self.cfg.duration
@@ -453,7 +458,7 @@ class Vehicle:
         return {
             "steps": self.plant.k, "t_end_s": self.plant.t, "armed": self.armed,
             "controller": f"{self.controller[0]}/{self.controller[1]}",
-            "accepted": dict(self.accepted),
+            "accepted": self.accepted,
             "refused": {kind: self.refused[kind] for kind in REFUSALS},
             "sys_status": {"errors_comm": comm, "errors_count": list(counts)},
             "failsafes": len(self.failsafe_latencies),
