@@ -279,3 +279,26 @@ def test_hil_signing_flag_signs_both_sides_with_a_fresh_key(tmp_path):
         assert check.signer.check(x.get_msgbuf()) in (None, "replay")  # our key's signature
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["steps"] == 500 and summary["vehicle"]["refused"]["unsigned"] == 0
+
+
+def test_passphrase_on_both_sides_runs_and_a_wrong_one_is_a_clear_error(tmp_path):
+    port = free_port()
+    ap = start("autopilot", "--connect", f"udpin:127.0.0.1:{port}", "--run-dir", str(tmp_path / "ok"),
+               "--duration", "0.3", "--signing-passphrase", "correct horse", "--no-recording")
+    sim = start("plant_sim", "--connect", f"udpout:127.0.0.1:{port}", "--duration", "0.3",
+                "--signing-passphrase", "correct horse")
+    assert ap.wait(timeout=60) == 0 and sim.wait(timeout=60) == 0
+    assert json.loads((tmp_path / "ok" / "summary.json").read_text())["steps"] == 300
+
+    # Different passphrases: neither side hears the other; each ends with its own clear error.
+    port = free_port()
+    ap = start("autopilot", "--connect", f"udpin:127.0.0.1:{port}", "--run-dir", str(tmp_path / "bad"),
+               "--wait-timeout", "1.5", "--signing-passphrase", "correct horse", "--no-recording")
+    sim = start("plant_sim", "--connect", f"udpout:127.0.0.1:{port}", "--wait-timeout", "2",
+                "--signing-passphrase", "battery staple", "--summary", str(tmp_path / "vehicle.json"))
+    _, ap_err = ap.communicate(timeout=60)
+    _, sim_err = sim.communicate(timeout=60)
+    assert ap.returncode == 3 and "auv-autopilot: error: no vehicle heartbeat" in ap_err, ap_err
+    assert sim.returncode == 3 and "auv-sim: error: no controller armed the vehicle" in sim_err, sim_err
+    assert "Traceback" not in ap_err + sim_err
+    assert json.loads((tmp_path / "vehicle.json").read_text())["refused"]["bad_signature"] > 0
