@@ -126,6 +126,7 @@ class Signer:
         self.signing.sign_outgoing = True
         self.signing.timestamp = now_timestamp()
         self.streams: dict[tuple[int, int, int], int] = {}  # only streams with a good signature
+        self._keyed = hashlib.sha256(cfg.key)
 
     def before_send(self) -> None:
         """Keep the outgoing timestamp at least the wall clock (pymavlink adds 1 per packet)."""
@@ -137,7 +138,9 @@ class Signer:
         """None if the frame is signed with our key and new; else UNSIGNED, BAD_SIGNATURE or REPLAY."""
         if len(frame) < 12 + SIGNATURE_BLOCK_LEN or frame[0] != 0xFD or not frame[2] & MAVLINK_IFLAG_SIGNED:
             return UNSIGNED  # MAVLink 1 cannot be signed
-        expected = hashlib.sha256(self.key + bytes(frame[:-6])).digest()[:6]
+        h = self._keyed.copy()  # SHA-256 state after the key: cheaper than hashing it again
+        h.update(memoryview(frame)[:-6])
+        expected = h.digest()[:6]
         if not hmac.compare_digest(expected, bytes(frame[-6:])):
             return BAD_SIGNATURE  # checked first: a forged packet never moves a stream's clock
         stream = (frame[-13], frame[5], frame[6])
