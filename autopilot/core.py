@@ -7,6 +7,7 @@ same code, so a trajectory over UDP can be compared with one in memory step for 
 from __future__ import annotations
 
 import math
+from array import array
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,8 +58,21 @@ class AutopilotCore:
         self.estimator = estimator  # ydd, psidd for the adaptive laws' regressor
         self.rudder_limit = rudder_limit  # rad; commands beyond are scaled down (base.saturate)
         self.saturated = False
-        self.rows: list[tuple[float, ...]] = []
+        # Flat float64 rows of TRACE_FIELDS: 72 B a step, where a list of tuples took 434 B
+        # (tests/benchmarks/soak.py measured the growth over an hour of model time).
+        self._rows = array("d")
+        self.last: tuple[float, ...] = ()  # the latest row, for telemetry
         self._t_prev: float | None = None
+
+    @property
+    def steps(self) -> int:
+        return len(self._rows) // len(TRACE_FIELDS)
+
+    def resync(self) -> None:
+        """Forget the previous sample: the next step uses the nominal dt, filters start afresh."""
+        self._t_prev = None
+        if self.estimator is not None:
+            self.estimator.reset()
 
     def step(self, meas: Measurement) -> tuple[float, float]:
         ref = self.reference(meas.t)
@@ -68,10 +82,11 @@ class AutopilotCore:
             meas = self.estimator(meas, dt)
         alpha_s, alpha_b = self.controller.update(meas, ref, dt)
         alpha_s, alpha_b, self.saturated = saturate(alpha_s, alpha_b, self.rudder_limit)
-        self.rows.append((meas.t, meas.y, meas.psi, ref.y_d, ref.psi_d, meas.y - ref.y_d,
-                          meas.psi - ref.psi_d, alpha_s, alpha_b))
+        self.last = (meas.t, meas.y, meas.psi, ref.y_d, ref.psi_d, meas.y - ref.y_d,
+                     meas.psi - ref.psi_d, alpha_s, alpha_b)
+        self._rows.extend(self.last)
         return alpha_s, alpha_b
 
     def trace(self) -> dict[str, np.ndarray]:
-        data = np.array(self.rows, dtype=float).reshape(-1, len(TRACE_FIELDS))
+        data = np.frombuffer(self._rows, dtype=float).reshape(-1, len(TRACE_FIELDS)).copy()
         return {name: data[:, i] for i, name in enumerate(TRACE_FIELDS)}

@@ -74,13 +74,6 @@ class LinkHealth:
     step_intervals: array = field(default_factory=lambda: array("d"))  # wall s between states, 8 B each
 
 
-def _resync(core: AutopilotCore) -> None:
-    """Restart the core's time base: its next step uses the nominal dt, filters start afresh."""
-    core._t_prev = None  # AutopilotCore has no public way (yet) to forget the previous sample
-    if core.estimator is not None:
-        core.estimator.reset()
-
-
 class ControlLoop:
     def __init__(self, cfg: LoopConfig, core: AutopilotCore, actuation: Actuation, endpoint: Endpoint,
                  telemetry: Telemetry) -> None:
@@ -238,7 +231,7 @@ class ControlLoop:
         self.tel.event(self.t, text, "WARN")
         self._last_stamp = -1
         self._last_command = None
-        _resync(self.core)
+        self.core.resync()
         self._rearm = True
 
     def _on_outputs(self, msg: m.ActuatorOutputs) -> None:
@@ -257,7 +250,7 @@ class ControlLoop:
         stamp, meas, north = s
         if stamp - self._last_stamp > self._resync_gap_us and self._last_stamp >= 0:
             self.resyncs += 1
-            _resync(self.core)  # telemetry came back after a gap: no law integrates across it
+            self.core.resync()  # telemetry came back after a gap: no law integrates across it
             log.info("telemetry gap of %.3f s of model time; time base re-synchronised",
                      (stamp - self._last_stamp) * 1e-6)
         if self.holding:
@@ -286,7 +279,7 @@ class ControlLoop:
         if self._last_state_wall is not None:
             h.step_intervals.append(arrived - self._last_state_wall)
         self._last_state_wall = arrived
-        row = self.core.rows[-1]
+        row = self.core.last
         values = {"state/y": meas.y, "state/psi": meas.psi, "reference/y": row[3], "reference/psi": row[4],
                   "error/y": row[5], "error/psi": row[6],
                   "rudder/stern/commanded": alpha_s, "rudder/bow/commanded": alpha_b}

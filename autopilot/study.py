@@ -121,7 +121,7 @@ def run_in_process(scenario: Scenario, settings: ControllerSettings, duration: f
         applied = rudders_from_controls(cmd.controls, full_scale)
         assert applied is not None  # the controllers never command NaN (tested)
         plant.step(applied)
-        row = core.rows[-1]
+        row = core.last
         rec.t.append(row[0])
         rec.e_y.append(row[5])
         rec.e_psi.append(row[6])

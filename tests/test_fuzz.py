@@ -168,7 +168,7 @@ def test_hostile_odometry_never_reaches_the_controller(values, stamp):
         loop._dispatch(link.codec.decode(PymavlinkCodec(1, 1).encode(od), True))
         plausible = all(math.isfinite(x) for x in values)
         if not plausible:
-            assert loop.refused["implausible"] == 1 and loop.core.rows == []
+            assert loop.refused["implausible"] == 1 and loop.core.steps == 0
 
 
 def test_truncated_datagram_does_not_swallow_the_next():
