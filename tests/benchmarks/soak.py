@@ -33,7 +33,7 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
-TRACE_BYTES_PER_STEP = 80 + 420  # vehicle: 10 doubles; autopilot: a 9-float tuple row (~410 B) + 8 B
+TRACE_BYTES_PER_STEP = 80 + 80  # vehicle: 10 doubles; autopilot: 9 doubles of trace + 8 B of step interval
 MEMORY_SLACK_MB = 40.0
 RATE_TOLERANCE = 0.02
 
