@@ -151,26 +151,34 @@ def main(argv: list[str] | None = None) -> int:
     def body() -> int:
         core = build_core(args)
         run_dir = args.run_dir or default_run_dir()
-        run_dir.mkdir(parents=True, exist_ok=True)
         cfg = LoopConfig(duration=args.duration, wait_timeout=args.wait_timeout,
                          telemetry_timeout=args.telemetry_timeout, progress=args.progress,
                          hold_timeout=args.hold_timeout)
         with Endpoint(args.connect, args.system, args.component, tlog=args.tlog, signing=signing_from(args),
-                      faults=faults_from(args)) as link, \
-                open_telemetry(args, run_dir) as tel:
-            if args.truth is not None:
-                log_truth(tel, args.truth)
-            loop = ControlLoop(cfg, core, Actuation(full_scale=args.full_scale), link, tel)
-            start = time.monotonic()
-            try:
-                loop.run()
-            finally:
-                defer_signals()  # a stop from here on must not cut the summary or the recording short
-                summary = finish(args, run_dir, loop, time.monotonic() - start)
+                      faults=faults_from(args)) as link:
+            # Created once the link is open: a refused start leaves no empty run directory.
+            run_dir.mkdir(parents=True, exist_ok=True)
+            with open_telemetry(args, run_dir) as tel:
+                summary = control(args, cfg, core, link, tel, run_dir)
         print(format_summary(summary))
         return EXIT_OK
 
     return run_main("auv-autopilot", body)
+
+
+def control(args: argparse.Namespace, cfg: LoopConfig, core: AutopilotCore, link: Endpoint,
+            tel: Telemetry, run_dir: Path) -> dict[str, Any]:
+    """Run the loop; the summary is written however it ends."""
+    if args.truth is not None:
+        log_truth(tel, args.truth)
+    loop = ControlLoop(cfg, core, Actuation(full_scale=args.full_scale), link, tel)
+    start = time.monotonic()
+    try:
+        loop.run()
+    finally:
+        defer_signals()  # a stop from here on must not cut the summary or the recording short
+        summary = finish(args, run_dir, loop, time.monotonic() - start)
+    return summary
 
 
 if __name__ == "__main__":

@@ -17,14 +17,15 @@ STEPS = round(DURATION / DT)
 @pytest.fixture(scope="module")
 def hil_run(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("hil")
-    proc = run("autopilot.hil", "--duration", str(DURATION), "--run-dir", str(run_dir), timeout=120)
+    proc = run("autopilot.hil", "--duration", str(DURATION), "--transient", "1", "--run-dir", str(run_dir),
+               timeout=120)
     assert proc.returncode == 0, proc.stderr
     return run_dir, proc
 
 
 def test_summary_printed_and_written(hil_run):
     run_dir, proc = hil_run
-    assert "e_y   after 2 s" in proc.stdout
+    assert "e_y   after 1 s" in proc.stdout
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["steps"] == STEPS
     assert summary["vehicle_steps"] == STEPS + 1
