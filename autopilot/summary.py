@@ -21,8 +21,8 @@ def _peak(x: np.ndarray) -> float:
 def tracking_summary(trace: dict[str, np.ndarray], transient: float) -> dict[str, Any]:
     """RMS and peak of e_y (m) and e_psi (rad) for t >= transient; rudder peaks (rad)."""
     t = trace["t"]
-    if t.size:
-        transient = min(transient, 0.5 * float(t[-1]))  # a short run keeps a steady window
+    if t.size and transient >= t[-1]:
+        transient = 0.5 * float(t[-1])  # a run shorter than the transient keeps a steady window
     steady = t >= transient
     out: dict[str, Any] = {"steps": int(t.size), "transient_s": transient,
                            "t_end_s": float(t[-1]) if t.size else 0.0}
