@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from autopilot.cli import add_controller_args
+from autopilot.cli import add_controller_args, settings_from
 from autopilot.summary import format_summary, write_summary
 from link.cli import EXIT_LINK, EXIT_OK, Interrupted, OneLineParser, run_main
 from link.faults import FAULT_FLAGS, add_fault_args
@@ -102,7 +102,7 @@ def commands(args: argparse.Namespace, run_dir: Path, port: int) -> tuple[list[s
         ap.append("--viewer")
     if args.no_recording:
         ap.append("--no-recording")
-    if (args.controller or "") in ("adaptive", "fuzzy_adaptive", "fuzzy"):
+    if settings_from(args).needs_accelerations:  # an adaptive law, named by flag or --config
         ap += ["--truth", str(run_dir / "truth.json")]
     return sim, ap
 
