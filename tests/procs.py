@@ -82,3 +82,14 @@ class LineWatcher:
             if line is not None:
                 self.lines.append(line)
         return "".join(self.lines)
+
+
+def reap(*procs: subprocess.Popen) -> None:
+    """Kill whatever a test left running (resumed first, in case it was stopped) and reap it."""
+    import signal
+
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGCONT)
+            p.kill()
+            p.wait(10)

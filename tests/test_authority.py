@@ -15,7 +15,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from plant_sim.vehicle import Vehicle, VehicleConfig
-from tests.procs import LineWatcher, free_port, run, start
+from tests.procs import LineWatcher, free_port, reap, run, start
 from tests.recordings import tlog_messages
 from tests.test_signing import intrude
 
@@ -54,9 +54,7 @@ def test_second_controller_is_refused_and_still_hears_telemetry(tmp_path):
         assert ap.wait(timeout=30) == 0, ap_err.rest()
         assert sim.wait(timeout=30) == 0, sim_err.rest()
     finally:
-        for p in (ap, sim):
-            if p.poll() is None:
-                p.kill()
+        reap(ap, sim)
     vehicle = json.loads((tmp_path / "vehicle.json").read_text())
     refused = vehicle["refused"]["not_controller"]
     print(f"\nauthority: second controller sent 60 commands, refused {refused}, accepted {60 - refused}; "

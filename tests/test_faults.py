@@ -15,7 +15,7 @@ import pytest
 from autopilot.config import ControllerSettings
 from autopilot.study import SCENARIOS, run_in_process
 from link.faults import FaultError, FaultSpec, FaultyTransport
-from tests.procs import LineWatcher, free_port, one_line_error, run, start
+from tests.procs import LineWatcher, free_port, one_line_error, reap, run, start
 from tests.recordings import tlog_messages
 
 STEP_S = 1e-3  # one control period of wall time at speed 1 (dt = 1 ms)
@@ -159,13 +159,6 @@ def _neutral(msgs):
             and x.controls[0] == x.controls[1] == 0.0]
 
 
-def _reap(*procs):
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGCONT)
-            p.kill()
-            p.wait(10)
-
 
 def test_vehicle_failsafe_within_timeout_plus_one_step_and_recovery(tmp_path):
     timeout = 0.3
@@ -180,7 +173,7 @@ def test_vehicle_failsafe_within_timeout_plus_one_step_and_recovery(tmp_path):
         assert ap.wait(timeout=30) == 0, ap_err.rest()
         assert sim.wait(timeout=30) == 0, sim_err.rest()
     finally:
-        _reap(ap, sim)
+        reap(ap, sim)
     v = json.loads((tmp_path / "vehicle.json").read_text())
     (latency,) = v["failsafe_latency_s"]
     step = v["step_wall_s"]
@@ -217,7 +210,7 @@ def test_autopilot_holds_then_commands_neutral_within_timeout_plus_one_step(tmp_
         assert ap.wait(timeout=30) == 0, ap_err.rest()
         assert sim.wait(timeout=30) == 0, sim_err.rest()
     finally:
-        _reap(ap, sim)
+        reap(ap, sim)
     s = json.loads((tmp_path / "ap" / "summary.json").read_text())
     (latency,) = s["safety"]["hold_latency_s"]
     msgs = tlog_messages(tmp_path / "autopilot.tlog")
@@ -251,7 +244,7 @@ def test_vehicle_restart_is_detected_and_the_run_completes(tmp_path, mode):
         assert ap.wait(timeout=60) == 0, ap_err.rest()
         assert second.wait(timeout=60) == 0, second_err.rest()
     finally:
-        _reap(ap, sim, *([second] if second else []))
+        reap(ap, sim, *([second] if second else []))
     s = json.loads((tmp_path / "ap" / "summary.json").read_text())
     print(f"\nrestart ({mode}): detected {s['safety']['vehicle_restarts']}, holds {s['safety']['holds']}, "
           f"second vehicle ran to {json.loads((tmp_path / 'second.json').read_text())['t_end_s']:.3f} s")

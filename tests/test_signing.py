@@ -32,7 +32,7 @@ from link.signing import (
     read_key,
     write_key,
 )
-from tests.procs import REPO, LineWatcher, free_port, one_line_error, run, start
+from tests.procs import REPO, LineWatcher, free_port, one_line_error, reap, run, start
 from tests.recordings import tlog_messages
 
 KEY = bytes(range(32))
@@ -232,9 +232,7 @@ def test_signed_run_refuses_unsigned_forged_and_replayed_commands(tmp_path):
         assert ap.wait(timeout=30) == 0, ap_err.rest()
         assert sim.wait(timeout=30) == 0, sim_err.rest()
     finally:
-        for p in (ap, sim):
-            if p.poll() is None:
-                p.kill()
+        reap(ap, sim)
     vehicle = json.loads((tmp_path / "vehicle.json").read_text())
     refused = vehicle["refused"]
     summary = json.loads((tmp_path / "ap" / "summary.json").read_text())

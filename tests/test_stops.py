@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tests.procs import REPO, LineWatcher, free_port, program, start
+from tests.procs import REPO, LineWatcher, free_port, program, reap, start
 from tests.recordings import rrd_row_counts, tlog_messages
 
 
@@ -128,9 +128,7 @@ def test_kill_9_of_the_vehicle_and_the_autopilot_outlives_it(tmp_path):
         sim.wait(timeout=10)
         assert ap.wait(timeout=30) == 3
     finally:
-        for p in (ap, sim):
-            if p.poll() is None:
-                p.kill()
+        reap(ap, sim)
     assert "auv-autopilot: error: no telemetry from the vehicle for 1 s" in ap_err.rest()
     records = assert_tlog_whole(tmp_path / "vehicle.tlog")
     assert_tlog_whole(tmp_path / "autopilot.tlog")
@@ -147,9 +145,7 @@ def test_kill_9_of_the_autopilot_and_the_vehicle_outlives_it(tmp_path):
         ap.wait(timeout=10)
         assert sim.wait(timeout=30) == 3
     finally:
-        for p in (ap, sim):
-            if p.poll() is None:
-                p.kill()
+        reap(ap, sim)
     assert "auv-sim: error: lockstep: no rudder command for step" in sim_err.rest()
     records = assert_tlog_whole(tmp_path / "autopilot.tlog")
     assert_vehicle_outputs_complete(tmp_path, tmp_path / "vehicle.tlog", tmp_path / "vehicle.json")
