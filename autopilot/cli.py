@@ -27,6 +27,7 @@ from autopilot.reference import FLYABLE_REFERENCE, PAPER_REFERENCE, Reference
 from autopilot.summary import format_summary, tracking_summary, write_summary
 from autopilot.telemetry import Telemetry
 from link.cli import EXIT_OK, OneLineParser, defer_signals, run_main
+from link.clock import WALL
 from link.endpoint import Endpoint
 from link.faults import add_fault_args, faults_from
 from link.signing import add_signing_args, signing_from
@@ -56,9 +57,11 @@ def add_controller_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reference", choices=sorted(REFERENCES), default="paper")
     p.add_argument("--full-scale", type=float, default=1000.0,
                    help="rad per unit normalized rudder command (the vehicle's rudder range)")
-    p.add_argument("--duration", type=float, default=20.0, help="model s")
+    p.add_argument("--duration", type=float, default=20.0,
+                   help="run time to control, model s (counted from the first state controlled)")
     p.add_argument("--dt", type=float, default=1e-3, help="nominal control period, model s")
-    p.add_argument("--transient", type=float, default=2.0, help="model s excluded from the steady metrics")
+    p.add_argument("--transient", type=float, default=2.0,
+                   help="run time excluded from the steady metrics, model s")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -73,7 +76,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--viewer-url", default=None, help="also stream to a running viewer (gRPC URL)")
     p.add_argument("--wait-timeout", type=float, default=30.0, help="wall s for the vehicle's heartbeat")
     p.add_argument("--telemetry-timeout", type=float, default=5.0, help="wall s of silence that ends the run")
-    p.add_argument("--progress", type=float, default=None, help="log the model time every this many model s")
+    p.add_argument("--progress", type=float, default=None, help="log the run time every this many model s")
+    p.add_argument("--rearm", action="store_true",
+                   help="re-arm once a vehicle that someone else disarmed (default: end the run, exit 3)")
     p.add_argument("--truth", type=Path, default=None,
                    help="JSON of true parameter series from a launcher, for the recording only "
                         "(the controller never sees it)")
@@ -133,6 +138,7 @@ def finish(args: argparse.Namespace, run_dir: Path, loop: ControlLoop, wall: flo
     summary.update(controller=repr(loop.core.controller), wall_s=wall,
                    steps_per_s=summary["steps"] / wall if wall > 0 else 0.0,
                    link=link_summary(loop, wall), recording_counts=loop.tel.counts(),
+                   time=loop.time_bases(),
                    final_terms=loop.core.controller.terms(), safety=loop.safety())
     write_summary(run_dir / "summary.json", summary)
     return summary
@@ -153,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
         run_dir = args.run_dir or default_run_dir()
         cfg = LoopConfig(duration=args.duration, wait_timeout=args.wait_timeout,
                          telemetry_timeout=args.telemetry_timeout, progress=args.progress,
-                         hold_timeout=args.hold_timeout)
+                         hold_timeout=args.hold_timeout, rearm=args.rearm)
         with Endpoint(args.connect, args.system, args.component, tlog=args.tlog, signing=signing_from(args),
                       faults=faults_from(args)) as link:
             # Created once the link is open: a refused start leaves no empty run directory.
@@ -172,12 +178,13 @@ def control(args: argparse.Namespace, cfg: LoopConfig, core: AutopilotCore, link
     if args.truth is not None:
         log_truth(tel, args.truth)
     loop = ControlLoop(cfg, core, Actuation(full_scale=args.full_scale), link, tel)
-    start = time.monotonic()
+    start = WALL.now()
     try:
         loop.run()
     finally:
         defer_signals()  # a stop from here on must not cut the summary or the recording short
-        summary = finish(args, run_dir, loop, time.monotonic() - start)
+        summary = finish(args, run_dir, loop, WALL.now() - start)
+    loop.check_controlled()
     return summary
 
 

@@ -18,18 +18,21 @@ from autopilot.reference import Reference
 from link import messages as m
 
 
-def measurement_from_odometry(od: m.Odometry) -> Measurement:
-    """ODOMETRY carries body-frame velocities over ground: ydot = u sin psi + v cos psi (9)."""
+def measurement_from_odometry(od: m.Odometry, t: float | None = None) -> Measurement:
+    """ODOMETRY carries body-frame velocities over ground: ydot = u sin psi + v cos psi (9).
+
+    `t` is the run time of the state (model s); by default the vehicle's own stamp.
+    """
     psi = od.yaw
-    return Measurement(t=od.time_s, y=od.y, psi=psi, v=od.v, r=od.r,
+    return Measurement(t=od.time_s if t is None else t, y=od.y, psi=psi, v=od.v, r=od.r,
                        ydot=od.u * math.sin(psi) + od.v * math.cos(psi))
 
 
-def measurement_from_ned(att: m.Attitude, pos: m.LocalPositionNed) -> Measurement:
+def measurement_from_ned(att: m.Attitude, pos: m.LocalPositionNed, t: float | None = None) -> Measurement:
     """ATTITUDE + LOCAL_POSITION_NED (what ArduPilot sends): body sway from NED velocity."""
     psi = att.yaw
     v = -pos.vx * math.sin(psi) + pos.vy * math.cos(psi)
-    return Measurement(t=pos.time_s, y=pos.y, psi=psi, v=v, r=att.yawspeed, ydot=pos.vy)
+    return Measurement(t=pos.time_s if t is None else t, y=pos.y, psi=psi, v=v, r=att.yawspeed, ydot=pos.vy)
 
 
 TRACE_FIELDS = ("t", "y", "psi", "y_d", "psi_d", "e_y", "e_psi", "alpha_s", "alpha_b")
@@ -40,7 +43,7 @@ class Actuation:
     """Rudder angles (rad) and how they go on the wire (normalized by full_scale)."""
 
     full_scale: float = 1000.0  # rad per unit normalized command (the vehicle's rudder range)
-    target_system: int = 1
+    target_system: int = 1  # the vehicle found: the loop sets its ids (autopilot.loop)
     target_component: int = 1
 
     def command(self, stamp_us: int, alpha_s: float, alpha_b: float) -> m.ActuatorTarget:
@@ -63,20 +66,23 @@ class AutopilotCore:
         self._rows = array("d")
         self.last: tuple[float, ...] = ()  # the latest row, for telemetry
         self._t_prev: float | None = None
+        self._dt_first = dt  # s: the step's dt when there is no previous sample
 
     @property
     def steps(self) -> int:
         return len(self._rows) // len(TRACE_FIELDS)
 
-    def resync(self) -> None:
-        """Forget the previous sample: the next step uses the nominal dt, filters start afresh."""
+    def resync(self, period: float | None = None) -> None:
+        """Forget the previous sample: the next step's dt is `period` (the measured control
+        period; the nominal one if not given), and filters start afresh."""
         self._t_prev = None
+        self._dt_first = self.dt_nominal if period is None else period
         if self.estimator is not None:
             self.estimator.reset()
 
     def step(self, meas: Measurement) -> tuple[float, float]:
         ref = self.reference(meas.t)
-        dt = self.dt_nominal if self._t_prev is None else meas.t - self._t_prev
+        dt = self._dt_first if self._t_prev is None else meas.t - self._t_prev
         self._t_prev = meas.t
         if self.estimator is not None:
             meas = self.estimator(meas, dt)

@@ -87,8 +87,12 @@ def forward(args: argparse.Namespace, names: tuple[str, ...]) -> list[str]:
 
 
 def commands(args: argparse.Namespace, run_dir: Path, port: int) -> tuple[list[str], list[str]]:
+    # Lockstep: the vehicle's time is the run's, so it stops at the same duration. Real time:
+    # the autopilot's run starts when it first controls, later than the vehicle's; the vehicle
+    # runs until the autopilot disarms it at the end, as a launcher's vehicle should.
+    until = ["--duration", str(args.duration)] if args.mode == "lockstep" else ["--until-disarmed"]
     sim = [sys.executable, "-m", "plant_sim", "--connect", f"udpout:127.0.0.1:{port}",
-           "--duration", str(args.duration), "--tlog", str(run_dir / "vehicle.tlog"),
+           *until, "--tlog", str(run_dir / "vehicle.tlog"),
            "--trace", str(run_dir / "vehicle_trace.npz"), "--summary", str(run_dir / "vehicle_summary.json"),
            *forward(args, SIM_FLAGS)]
     if args.drag:

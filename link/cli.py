@@ -30,6 +30,10 @@ class PeerLostError(RuntimeError):
     """The other side stopped answering (lockstep timeout, no heartbeat)."""
 
 
+class ControlLostError(PeerLostError):
+    """The autopilot never controlled the vehicle, or lost control of it (it was disarmed)."""
+
+
 class OneLineParser(argparse.ArgumentParser):
     """argparse whose errors are one line (`prog: error: ...`) and exit code 2."""
 

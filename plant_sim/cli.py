@@ -39,6 +39,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     p.add_argument("--speed", type=float, default=1.0, help="realtime: model seconds per wall second")
     p.add_argument("--duration", type=float, default=None, help="model s; default: until stopped")
+    p.add_argument("--until-disarmed", action="store_true",
+                   help="end the run (exit 0) once the controller that armed the vehicle disarms it")
+    p.add_argument("--boot-time", type=float, default=0.0,
+                   help="s: the vehicle's clock (time since boot) at the start, as a vehicle that has "
+                        "been up that long stamps its telemetry; default 0")
     p.add_argument("--lockstep-timeout", type=float, default=5.0, help="wall s")
     p.add_argument("--lockstep-resend", type=float, default=0.25,
                    help="wall s without the awaited command before the state is sent again")
@@ -114,7 +119,8 @@ def vehicle_config(args: argparse.Namespace) -> VehicleConfig:
                          wait_timeout=args.wait_timeout,
                          failsafe_timeout=args.failsafe_timeout, telemetry=args.telemetry,
                          telemetry_rate=args.telemetry_rate, controller_system=args.controller_system,
-                         controller_component=args.controller_component)
+                         controller_component=args.controller_component, boot_time=args.boot_time,
+                         until_disarmed=args.until_disarmed)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -27,6 +27,7 @@ from autopilot.controllers.adaptive import (
     b_inv_det,
     check_spr,
     error_lyapunov,
+    filter_coefficients,
     kyp_matrices,
     lyapunov,
     nominal_parameters,
@@ -261,10 +262,32 @@ def test_kyp_matrices_solve_the_lemma_and_the_filter_is_spr(lam: float, phi: flo
 
 
 def test_refused_filter_is_not_positive_real_at_high_frequency() -> None:
-    # Y = e' + 100 e for (s + 10)^2: Re h(jw) = 100 l^2 + (2 l - 100) w^2 < 0 for w > 12.5.
-    lam, phi = 10.0, 100.0
-    h = (phi + 1j * 20.0) / (1j * 20.0 + lam) ** 2
-    assert h.real < 0
+    # Y = e' + 100 e for (s + 10)^2, the paper's phi in the other form. The design check must
+    # refuse it, and so must kyp_matrices (no P, Q exist), with the bound phi < 2 lambda = 20.
+    lam, phi, form = 10.0, 100.0, FilterForm.EDOT_PLUS_PHI_E
+    refused = r"Y = e' \+ phi e with phi = 100\.0 1/s is not strictly positive real .* phi < 2 lambda = 20 "
+    with pytest.raises(GainError, match=refused):
+        check_spr(lam, phi, form)
+    with pytest.raises(GainError, match="not strictly positive real"):
+        kyp_matrices(lam, phi, form)
+    # The refusal is right: h(s) = C (sI - A)^-1 b with the controller's own C (what it uses for
+    # Y in eq 35) has Re h(jw) = (phi l^2 + (2 l - phi) w^2) / |jw + l|^4, which changes sign at
+    # w0 = l sqrt(phi / (phi - 2 l)) = 11.18 1/s: positive below, negative above.
+    c = np.array(filter_coefficients(phi, form))
+    np.testing.assert_array_equal(c, [phi, 1.0])  # Y = phi e + e'
+    a = np.array([[0.0, 1.0], [-lam * lam, -2.0 * lam]])
+    b = np.array([0.0, 1.0])
+    w0 = lam * math.sqrt(phi / (phi - 2.0 * lam))
+    for w, sign in ((0.0, 1.0), (0.9 * w0, 1.0), (1.1 * w0, -1.0), (20.0, -1.0), (1e3, -1.0)):
+        re_h = (c @ np.linalg.solve(1j * w * np.eye(2) - a, b)).real
+        analytic = (phi * lam**2 + (2.0 * lam - phi) * w**2) / abs(1j * w + lam) ** 4
+        assert re_h == pytest.approx(analytic, rel=1e-9), w
+        assert math.copysign(1.0, re_h) == sign, w
+    # The refusal is exact: phi = 2 lambda is refused (Re h -> 0 as w -> infinity, not strict),
+    # just below is admitted.
+    with pytest.raises(GainError, match=r"phi < 2 lambda = 20 "):
+        check_spr(lam, 2.0 * lam, form)
+    check_spr(lam, 2.0 * lam * (1.0 - 1e-9), form)
 
 
 # --- projection and H_hat ------------------------------------------------------------------------

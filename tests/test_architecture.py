@@ -1,7 +1,7 @@
 """The dependency rule of the layout: plant_sim -> link, autopilot -> link, never across.
 
-Only the launchers (auv-hil and the comparison study) may see the simulator; the
-controllers, the control loop and the telemetry never do.
+Only the launchers (auv-hil and the comparison study) may see the simulator, and only the
+public modules listed for each below; the controllers, the control loop and the telemetry never do.
 """
 
 import ast
@@ -10,22 +10,47 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-LAUNCHERS = {"autopilot/hil.py", "autopilot/study.py"}
+# The plant_sim modules each launcher may import: what it imports today. A new one must be added
+# here on purpose, so reaching into the simulator's internals (dynamics, integrator) shows up.
+LAUNCHERS: dict[str, set[str]] = {
+    "autopilot/hil.py": {"plant_sim.params"},  # Drift, for the truth file (inside a function)
+    "autopilot/study.py": {"plant_sim.cli", "plant_sim.params", "plant_sim.plant", "plant_sim.vehicle"},
+}
+
+
+def _is_module(dotted: str) -> bool:
+    """Whether `dotted` names a module or package of this repository."""
+    base = REPO.joinpath(*dotted.split("."))
+    return base.with_suffix(".py").is_file() or (base / "__init__.py").is_file()
+
+
+def imported_modules(path: Path) -> set[str]:
+    """Full dotted names of the absolute imports anywhere in the file, function bodies included.
+
+    `from pkg import name` counts as pkg.name when that is a module of the repository (as in
+    `from plant_sim import cli`), else as pkg, so a submodule cannot hide behind its package.
+    """
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            for a in node.names:
+                sub = f"{node.module}.{a.name}"
+                names.add(sub if _is_module(sub) else node.module)
+    return names
 
 
 def imported_packages(path: Path) -> set[str]:
-    tree = ast.parse(path.read_text())
-    names: set[str] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            names.update(a.name.split(".")[0] for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            names.add(node.module.split(".")[0])
-    return names
+    return {name.split(".")[0] for name in imported_modules(path)}
 
 
 def modules(package: str) -> list[Path]:
     return sorted((REPO / package).rglob("*.py"))
+
+
+def simulator_modules(path: Path) -> set[str]:
+    return {name for name in imported_modules(path) if name.split(".")[0] == "plant_sim"}
 
 
 @pytest.mark.parametrize("path", modules("link"), ids=str)
@@ -40,6 +65,30 @@ def test_plant_never_imports_the_autopilot(path):
 
 @pytest.mark.parametrize("path", modules("autopilot"), ids=str)
 def test_autopilot_never_imports_the_simulator(path):
-    if str(path.relative_to(REPO)) in LAUNCHERS:
-        return
-    assert "plant_sim" not in imported_packages(path)
+    allowed = LAUNCHERS.get(str(path.relative_to(REPO)), set())
+    assert simulator_modules(path) <= allowed
+
+
+@pytest.mark.parametrize("launcher", sorted(LAUNCHERS))
+def test_launcher_exemptions_are_current(launcher):
+    # An exemption for a file that was moved, or no longer needs the simulator, must go: else it
+    # would silently let that path (or a new file there) import plant_sim.
+    path = REPO / launcher
+    assert path.is_file()
+    assert simulator_modules(path) == LAUNCHERS[launcher]
+    assert all(_is_module(name) for name in LAUNCHERS[launcher])
+
+
+def test_imports_are_read_in_full_inside_functions(tmp_path):
+    # The reader itself, on a known answer: nested and aliased imports, a submodule imported
+    # from its package, a name imported from a module, and a relative import (not counted).
+    source = tmp_path / "sample.py"
+    source.write_text(
+        "import os.path as osp\n"
+        "from plant_sim import cli as sim_cli\n"
+        "from . import sibling\n"
+        "def f():\n"
+        "    from plant_sim.params import Drift\n"
+        "    import plant_sim.vehicle\n"
+    )
+    assert imported_modules(source) == {"os.path", "plant_sim.cli", "plant_sim.params", "plant_sim.vehicle"}

@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from plant_sim.vehicle import Vehicle, VehicleConfig
-from tests.procs import LineWatcher, free_port, reap, run, start
+from tests.harness import applied_only_from, intrude
+from tests.procs import free_port, run
 from tests.recordings import tlog_messages
-from tests.test_signing import intrude
 
 MAV_RESULT_DENIED = 2
 
@@ -39,22 +38,14 @@ def _second_controller_frames():
     return hello, out
 
 
-def test_second_controller_is_refused_and_still_hears_telemetry(tmp_path):
-    vport, duration = free_port(), 3.0
-    sim = start("plant_sim", "--connect", f"udpin:127.0.0.1:{vport}", "--mode", "realtime",
-                "--duration", str(duration), "--tlog", str(tmp_path / "vehicle.tlog"),
-                "--trace", str(tmp_path / "vehicle_trace.npz"), "--summary", str(tmp_path / "vehicle.json"))
-    ap = start("autopilot", "--connect", f"udpout:127.0.0.1:{vport}", "--run-dir", str(tmp_path / "ap"),
-               "--duration", str(duration), "--progress", "0.5")
-    ap_err, sim_err = LineWatcher(ap), LineWatcher(sim)
-    try:
-        ap_err.wait_for("model time", timeout=30)
-        hello, frames = _second_controller_frames()
-        report = intrude(tmp_path, vport, frames, interval=0.005, listen=0.3, hello=hello.hex())
-        assert ap.wait(timeout=30) == 0, ap_err.rest()
-        assert sim.wait(timeout=30) == 0, sim_err.rest()
-    finally:
-        reap(ap, sim)
+def test_second_controller_is_refused_and_still_hears_telemetry(tmp_path, pair):
+    duration = 3.0
+    p = pair(["--mode", "realtime", "--dt", "0.01"], ["--dt", "0.01"], duration=duration,
+             vehicle_listens=True)
+    p.ap_err.wait_for("run time", timeout=30)
+    hello, frames = _second_controller_frames()
+    report = intrude(tmp_path, p.port, frames, interval=0.005, listen=0.3, hello=hello.hex())
+    p.wait_ok()
     vehicle = json.loads((tmp_path / "vehicle.json").read_text())
     refused = vehicle["refused"]["not_controller"]
     print(f"\nauthority: second controller sent 60 commands, refused {refused}, accepted {60 - refused}; "
@@ -65,13 +56,14 @@ def test_second_controller_is_refused_and_still_hears_telemetry(tmp_path):
     assert vehicle["sys_status"]["errors_count"][1] == 60
     # The second controller was told, and telemetry kept flowing to it.
     assert [r for _, r in report["acks"]] == [MAV_RESULT_DENIED] * 20
-    assert report["received"]["ODOMETRY"] > 100 and report["received"]["STATUSTEXT"] >= 1
-    with np.load(tmp_path / "vehicle_trace.npz") as tr:
-        assert np.max(np.abs(tr["alpha_s"])) < 200 and np.max(np.abs(tr["alpha_b"])) < 200
+    assert report["received"]["ODOMETRY"] > 30 and report["received"]["STATUSTEXT"] >= 1
+    tr, ap_tr = p.vehicle_trace(), p.autopilot_trace()
+    for rudder in ("alpha_s", "alpha_b"):  # nothing the second controller sent was ever applied
+        assert applied_only_from(tr[rudder], ap_tr[rudder]), rudder
     texts = [x.text for x in tlog_messages(tmp_path / "vehicle.tlog") if x.get_type() == "STATUSTEXT"]
     assert any("not from controller 1/192" in t for t in texts), texts
-    summary = json.loads((tmp_path / "ap" / "summary.json").read_text())
-    assert summary["t_end_s"] > duration - 0.01 and summary["rms_e_y"] < 0.03, summary
+    summary = p.summary()
+    assert summary["t_end_s"] > duration - 0.025 and summary["rms_e_y"] < 0.03, summary
 
 
 def test_authority_is_configurable_and_enforced_in_process(tmp_path):

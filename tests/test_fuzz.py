@@ -37,8 +37,7 @@ from link.endpoint import Endpoint
 from plant_sim.params import PlantParams
 from plant_sim.plant import Plant
 from plant_sim.vehicle import Vehicle, VehicleConfig
-from tests.procs import REPO, LineWatcher, free_port, start
-from tests.test_signing import vehicle_port
+from tests.procs import REPO, free_port, reap
 
 FUZZ = settings(max_examples=300, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
@@ -258,30 +257,21 @@ def spray(tmp_path, name: str, port: int, datagrams: list[bytes]) -> subprocess.
                             stderr=subprocess.PIPE, text=True, cwd=REPO)
 
 
-def test_lockstep_run_under_fuzz_equals_the_undisturbed_loop(tmp_path):
+def test_lockstep_run_under_fuzz_equals_the_undisturbed_loop(tmp_path, pair):
     duration, n = 3.0, 2500
-    port = free_port()
-    ap = start("autopilot", "--connect", f"udpin:127.0.0.1:{port}", "--run-dir", str(tmp_path / "ap"),
-               "--duration", str(duration), "--progress", "0.5")
-    sim = start("plant_sim", "--connect", f"udpout:127.0.0.1:{port}", "--duration", str(duration),
-                "--tlog", str(tmp_path / "vehicle.tlog"), "--trace", str(tmp_path / "vehicle_trace.npz"),
-                "--summary", str(tmp_path / "vehicle.json"))
-    ap_err, sim_err = LineWatcher(ap), LineWatcher(sim)
+    p = pair(duration=duration)
     fuzzers = []
     try:
-        vport = vehicle_port(sim_err)
-        sim_err.wait_for("armed", timeout=30)
+        vport = p.vehicle_port()
+        p.sim_err.wait_for("armed", timeout=30)
         rng = random.Random(20241213)
         fuzzers = [spray(tmp_path, "at_vehicle", vport, hostile_datagrams(rng, n, True)),
-                   spray(tmp_path, "at_autopilot", port, hostile_datagrams(rng, n, False))]
+                   spray(tmp_path, "at_autopilot", p.port, hostile_datagrams(rng, n, False))]
         reports = [json.loads(f.communicate(timeout=60)[0]) for f in fuzzers]
-        assert ap.wait(timeout=60) == 0, ap_err.rest()
-        assert sim.wait(timeout=60) == 0, sim_err.rest()
+        p.wait_ok()
     finally:
-        for p in (ap, sim, *fuzzers):
-            if p.poll() is None:
-                p.kill()
-    errors = ap_err.rest() + sim_err.rest()
+        reap(*fuzzers)
+    errors = p.ap_err.rest() + p.sim_err.rest()
     assert "Traceback" not in errors, errors  # crashes = 0
     assert [r["sent"] for r in reports] == [n, n]
     vehicle = json.loads((tmp_path / "vehicle.json").read_text())

@@ -7,25 +7,26 @@ from pathlib import Path
 
 import pytest
 
-from tests.procs import LineWatcher, free_port, start
+from tests.procs import LineWatcher, start
 from tests.recordings import rrd_row_counts, tlog_messages
 
 
-def test_realtime_with_attitude_and_local_position_only(tmp_path):
-    """A vehicle that sends no ODOMETRY (as ArduPilot): ATTITUDE + LOCAL_POSITION_NED each step."""
-    port = free_port()
-    sim = start("plant_sim", "--connect", f"udpout:127.0.0.1:{port}", "--mode", "realtime",
-                "--telemetry", "ardupilot", "--duration", "5", "--tlog", str(tmp_path / "v.tlog"))
-    ap = start("autopilot", "--connect", f"udpin:127.0.0.1:{port}", "--duration", "4",
-               "--transient", "2.5", "--run-dir", str(tmp_path))
-    assert ap.wait(timeout=60) == 0, ap.stderr.read()
-    assert sim.wait(timeout=60) == 0
-    summary = json.loads((tmp_path / "summary.json").read_text())
-    # Real time with a 1 ms step: the command for a state is applied one step late at most;
-    # FL at lambda = 5 still settles to the same order as in lockstep (2.5e-4 m there).
-    assert summary["steps"] > 1000
-    assert summary["rms_e_y"] < 2e-3 and summary["rms_e_psi"] < 2e-3
-    kinds = {m.get_type() for m in tlog_messages(tmp_path / "v.tlog") if m.get_srcComponent() == 1}
+def test_realtime_with_attitude_and_local_position_only(tmp_path, pair):
+    """A vehicle that sends no ODOMETRY (as ArduPilot): ATTITUDE + LOCAL_POSITION_NED each step.
+
+    At 100 Hz (dt = 10 ms, about ArduSub's attitude rate), a scheduler's delay of a few ms on a
+    busy machine stays inside one period, so every state is answered before the next: the
+    command for state k applies from step k + 1, whatever the load. Measured: RMS e_y 2.35-2.36e-3 m,
+    e_psi 4.01e-3 rad after 1 s, on a quiet machine and beside two CPU-bound processes (at 1 kHz
+    the same run skipped 10-13 % of the states under that load)."""
+    p = pair(["--mode", "realtime", "--telemetry", "ardupilot", "--dt", "0.01"],
+             ["--transient", "1", "--dt", "0.01"], duration=4.0)
+    p.wait_ok()
+    summary = p.summary()
+    assert summary["steps"] == 400 and summary["safety"]["resyncs"] == 0  # every state controlled
+    assert summary["time"]["period_s"] == pytest.approx(0.01, abs=1e-9)
+    assert summary["rms_e_y"] < 3e-3 and summary["rms_e_psi"] < 5e-3, summary
+    kinds = {m.get_type() for m in tlog_messages(tmp_path / "vehicle.tlog") if m.get_srcComponent() == 1}
     assert "ODOMETRY" not in kinds and {"ATTITUDE", "LOCAL_POSITION_NED"} <= kinds
 
 
@@ -39,7 +40,7 @@ def start_hil(tmp_path):
                 new_session=True)
     err = LineWatcher(hil)
     for _ in range(2):
-        err.wait_for("model time", timeout=60)
+        err.wait_for("run time", timeout=60)
     return hil, err
 
 

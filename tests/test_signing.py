@@ -12,10 +12,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import re
 import stat
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -32,7 +29,8 @@ from link.signing import (
     read_key,
     write_key,
 )
-from tests.procs import REPO, LineWatcher, free_port, one_line_error, reap, run, start
+from tests.harness import applied_only_from, intrude
+from tests.procs import free_port, one_line_error, run, start
 from tests.recordings import tlog_messages
 
 KEY = bytes(range(32))
@@ -187,52 +185,28 @@ def _frames(mav, n_targets, n_disarms):
     return out
 
 
-def intrude(tmp_path, port, datagrams, interval=0.002, listen=0.2, hello=None):
-    plan = tmp_path / "plan.json"
-    plan.write_text(json.dumps({"target": ["127.0.0.1", port], "datagrams": [d.hex() for d in datagrams],
-                                "interval": interval, "listen": listen, "hello": hello}))
-    proc = subprocess.run([sys.executable, "-m", "tests.intruder", str(plan)], capture_output=True, text=True,
-                          timeout=60, cwd=REPO)
-    assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout)
-
-
-def vehicle_port(sim_err: LineWatcher) -> int:
-    line = sim_err.wait_for("vehicle 1/1 on", timeout=30)
-    return int(re.search(r"local [\d.]+:(\d+)\)", line).group(1))
-
-
-def test_signed_run_refuses_unsigned_forged_and_replayed_commands(tmp_path):
+def test_signed_run_refuses_unsigned_forged_and_replayed_commands(tmp_path, pair):
     key = tmp_path / "signing.key"
     write_key(key)
-    port, duration = free_port(), 4.0
-    ap = start("autopilot", "--connect", f"udpin:127.0.0.1:{port}", "--run-dir", str(tmp_path / "ap"),
-               "--duration", str(duration), "--progress", "0.5", "--signing-key", str(key))
-    sim = start("plant_sim", "--connect", f"udpout:127.0.0.1:{port}", "--mode", "realtime",
-                "--duration", str(duration), "--tlog", str(tmp_path / "vehicle.tlog"),
-                "--trace", str(tmp_path / "vehicle_trace.npz"), "--summary", str(tmp_path / "vehicle.json"),
-                "--signing-key", str(key))
-    ap_err, sim_err = LineWatcher(ap), LineWatcher(sim)
-    try:
-        vport = vehicle_port(sim_err)
-        ap_err.wait_for("model time", timeout=30)
-        captured = [x for x in tlog_messages(tmp_path / "vehicle.tlog") if x.get_srcComponent() == 191
-                    and x.get_type() in ("SET_ACTUATOR_CONTROL_TARGET", "COMMAND_LONG")]
-        replays = [bytes(x.get_msgbuf()) for x in captured[-20:]] + [bytes(captured[-1].get_msgbuf())] * 5
-        assert any(x.get_type() == "COMMAND_LONG" for x in captured)  # the arm command is among them
-        replays.append(next(bytes(x.get_msgbuf()) for x in captured if x.get_type() == "COMMAND_LONG"))
-        plain = mavlink2.MAVLink(None, 1, 191)  # the controller's ids, no key
-        forger = mavlink2.MAVLink(None, 1, 191)
-        forger.signing.secret_key, forger.signing.sign_outgoing = OTHER_KEY, True
-        forger.signing.timestamp = now_timestamp()
-        unsigned, forged = _frames(plain, 20, 5), _frames(forger, 20, 5)
-        attack = [x for trio in zip(unsigned, forged, replays, strict=False) for x in trio] + replays[25:]
-        report = intrude(tmp_path, vport, attack)
-        assert report["sent"] == 76
-        assert ap.wait(timeout=30) == 0, ap_err.rest()
-        assert sim.wait(timeout=30) == 0, sim_err.rest()
-    finally:
-        reap(ap, sim)
+    duration = 4.0
+    p = pair(["--mode", "realtime", "--dt", "0.01", "--signing-key", str(key)],
+             ["--dt", "0.01", "--signing-key", str(key)], duration=duration)
+    vport = p.vehicle_port()
+    p.ap_err.wait_for("run time", timeout=30)
+    captured = [x for x in tlog_messages(tmp_path / "vehicle.tlog") if x.get_srcComponent() == 191
+                and x.get_type() in ("SET_ACTUATOR_CONTROL_TARGET", "COMMAND_LONG")]
+    replays = [bytes(x.get_msgbuf()) for x in captured[-20:]] + [bytes(captured[-1].get_msgbuf())] * 5
+    assert any(x.get_type() == "COMMAND_LONG" for x in captured)  # the arm command is among them
+    replays.append(next(bytes(x.get_msgbuf()) for x in captured if x.get_type() == "COMMAND_LONG"))
+    plain = mavlink2.MAVLink(None, 1, 191)  # the controller's ids, no key
+    forger = mavlink2.MAVLink(None, 1, 191)
+    forger.signing.secret_key, forger.signing.sign_outgoing = OTHER_KEY, True
+    forger.signing.timestamp = now_timestamp()
+    unsigned, forged = _frames(plain, 20, 5), _frames(forger, 20, 5)
+    attack = [x for trio in zip(unsigned, forged, replays, strict=False) for x in trio] + replays[25:]
+    report = intrude(tmp_path, vport, attack)
+    assert report["sent"] == 76
+    p.wait_ok()
     vehicle = json.loads((tmp_path / "vehicle.json").read_text())
     refused = vehicle["refused"]
     summary = json.loads((tmp_path / "ap" / "summary.json").read_text())
@@ -245,17 +219,17 @@ def test_signed_run_refuses_unsigned_forged_and_replayed_commands(tmp_path):
     assert vehicle["sys_status"]["errors_count"][0] == 76
     assert vehicle["accepted"]["commands"] == 2  # the controller's arm and disarm, nothing else
     assert refused["not_controller"] == refused["disarmed"] == 0
-    with np.load(tmp_path / "vehicle_trace.npz") as tr:
-        assert np.max(np.abs(tr["alpha_s"])) < 200 and np.max(np.abs(tr["alpha_b"])) < 200  # never 500 rad
-        assert np.all(np.isfinite(tr["psi"]))
-    assert "refused" in sim_err.rest()
+    tr, ap_tr = p.vehicle_trace(), p.autopilot_trace()
+    for rudder in ("alpha_s", "alpha_b"):  # only the controller's own commands were applied
+        assert applied_only_from(tr[rudder], ap_tr[rudder]), rudder
+    assert np.all(np.isfinite(tr["psi"]))
+    assert "refused" in p.sim_err.rest()
     msgs = tlog_messages(tmp_path / "vehicle.tlog")
     texts = [x.text for x in msgs if x.get_type() == "STATUSTEXT"]
     assert any(t.startswith("refused") and "unsigned" in t for t in texts), texts
     assert any("wrongly signed" in t for t in texts) and any("replayed" in t for t in texts)
-    # The signed controller's run: complete, and its usual real-time error (clean runs: RMS e_y
-    # 0.007-0.009 m, peak 0.039 m after 2 s on this machine).
-    assert summary["steps"] > 2000 and summary["t_end_s"] > duration - 0.01
+    # The signed controller's run: complete, and its usual real-time error at 100 Hz.
+    assert summary["steps"] > 350 and summary["t_end_s"] > duration - 0.025
     assert summary["rms_e_y"] < 0.03 and summary["peak_e_y"] < 0.1, summary
     assert summary["link"]["signing"] and summary["link"]["rejected"]["unsigned"] == 0
     status = [x for x in msgs if x.get_type() == "SYS_STATUS"]

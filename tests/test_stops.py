@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tests.procs import REPO, LineWatcher, free_port, program, reap, start
+from tests.procs import REPO, LineWatcher, program
 from tests.recordings import rrd_row_counts, tlog_messages
 
 
@@ -70,8 +70,8 @@ def start_hil(run_dir: Path) -> tuple[subprocess.Popen, LineWatcher]:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO,
                             start_new_session=True)
     err = LineWatcher(proc)
-    err.wait_for("model time", timeout=30)
-    err.wait_for("model time", timeout=30)
+    err.wait_for("run time", timeout=30)
+    err.wait_for("run time", timeout=30)
     return proc, err
 
 
@@ -107,29 +107,20 @@ def test_sigterm_to_hil_leaves_everything(tmp_path):
     print(f"\nSIGTERM: {s['steps']} steps in the rrd and the summary; tlog whole")
 
 
-def _pair(tmp_path: Path, sim_args: list[str], ap_args: list[str]):
-    port = free_port()
-    ap = start("autopilot", "--connect", f"udpin:127.0.0.1:{port}", "--run-dir", str(tmp_path / "ap"),
-               "--duration", "30", "--progress", "0.5", "--tlog", str(tmp_path / "autopilot.tlog"), *ap_args)
-    sim = start("plant_sim", "--connect", f"udpout:127.0.0.1:{port}", "--duration", "30",
-                "--tlog", str(tmp_path / "vehicle.tlog"), "--trace", str(tmp_path / "vehicle_trace.npz"),
-                "--summary", str(tmp_path / "vehicle.json"), *sim_args)
-    ap_err, sim_err = LineWatcher(ap), LineWatcher(sim)
-    ap_err.wait_for("model time", timeout=30)
-    ap_err.wait_for("model time", timeout=30)
-    return ap, sim, ap_err, sim_err
+def _pair(pair, sim_args: list[str], ap_args: list[str]):
+    p = pair(sim_args, ap_args, duration=30.0)
+    p.ap_err.wait_for("run time", timeout=30)
+    p.ap_err.wait_for("run time", timeout=30)
+    return p
 
 
-def test_kill_9_of_the_vehicle_and_the_autopilot_outlives_it(tmp_path):
+def test_kill_9_of_the_vehicle_and_the_autopilot_outlives_it(tmp_path, pair):
     """kill -9 of the vehicle: its tlog whole; the peer's death: the autopilot's rrd and summary whole."""
-    ap, sim, ap_err, _ = _pair(tmp_path, ["--mode", "realtime"], ["--telemetry-timeout", "1"])
-    try:
-        sim.send_signal(signal.SIGKILL)
-        sim.wait(timeout=10)
-        assert ap.wait(timeout=30) == 3
-    finally:
-        reap(ap, sim)
-    assert "auv-autopilot: error: no telemetry from the vehicle for 1 s" in ap_err.rest()
+    p = _pair(pair, ["--mode", "realtime"], ["--telemetry-timeout", "1"])
+    p.sim.send_signal(signal.SIGKILL)
+    p.sim.wait(timeout=10)
+    assert p.ap.wait(timeout=30) == 3
+    assert "auv-autopilot: error: no telemetry from the vehicle for 1 s" in p.ap_err.rest()
     records = assert_tlog_whole(tmp_path / "vehicle.tlog")
     assert_tlog_whole(tmp_path / "autopilot.tlog")
     s = assert_autopilot_outputs_complete(tmp_path / "ap")
@@ -137,16 +128,13 @@ def test_kill_9_of_the_vehicle_and_the_autopilot_outlives_it(tmp_path):
           f"in rrd and summary")
 
 
-def test_kill_9_of_the_autopilot_and_the_vehicle_outlives_it(tmp_path):
+def test_kill_9_of_the_autopilot_and_the_vehicle_outlives_it(tmp_path, pair):
     """kill -9 of the autopilot: its tlog whole; the peer's death: the vehicle's records whole."""
-    ap, sim, _, sim_err = _pair(tmp_path, ["--lockstep-timeout", "1"], [])
-    try:
-        ap.send_signal(signal.SIGKILL)
-        ap.wait(timeout=10)
-        assert sim.wait(timeout=30) == 3
-    finally:
-        reap(ap, sim)
-    assert "auv-sim: error: lockstep: no rudder command for step" in sim_err.rest()
+    p = _pair(pair, ["--lockstep-timeout", "1"], [])
+    p.ap.send_signal(signal.SIGKILL)
+    p.ap.wait(timeout=10)
+    assert p.sim.wait(timeout=30) == 3
+    assert "auv-sim: error: lockstep: no rudder command for step" in p.sim_err.rest()
     records = assert_tlog_whole(tmp_path / "autopilot.tlog")
     assert_vehicle_outputs_complete(tmp_path, tmp_path / "vehicle.tlog", tmp_path / "vehicle.json")
     v = json.loads((tmp_path / "vehicle.json").read_text())

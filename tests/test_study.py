@@ -5,10 +5,13 @@ import json
 import numpy as np
 import pytest
 
+from autopilot.controllers.adaptive import b_inv_det, nominal_parameters
 from autopilot.study import CASES, SCENARIOS, evaluate, evaluate_udp
+from link.coefficients import PAPER
 from tests.procs import one_line_error, run
 
 ADAPTIVE_CASES = [c for c in CASES if c.settings.controller != "feedback_linearization"]
+NOMINAL_DET = b_inv_det(nominal_parameters(PAPER))  # p1 p8 - p4 p5 at the paper's coefficients, u = 1
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS, ids=lambda s: s.name)
@@ -17,8 +20,12 @@ def test_estimates_stay_in_the_box_and_finite(scenario, case):
     r = evaluate(scenario, case, duration=2.0, dt=1e-3)
     assert r["inside_box"], r
     # det(H_hat) = (p1 p8 - p4 p5) / cos psi; the box keeps p1 p8 - p4 p5 at >= 5 % of the
-    # nominal 1.806 (ParameterBox): never singular.
-    assert r["min_abs_det"] >= 0.05 * 1.806
+    # nominal (ParameterBox): never singular. The nominal is the project's, from the paper's
+    # coefficients; it must still be the 1.806 that MODEL.md's inv(B) gives (1 / det B). In
+    # model_off the box is built around the controller's scaled model (1.28), so there this
+    # bound is stricter than the box's own guarantee.
+    assert round(NOMINAL_DET, 3) == 1.806
+    assert r["min_abs_det"] >= 0.05 * NOMINAL_DET
     assert r["finite_estimates"] and r["metrics"]["finite"]
 
 

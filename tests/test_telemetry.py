@@ -19,6 +19,7 @@ import pytest
 import rerun_cli
 from rerun.chunk import RrdReader
 
+from autopilot.controllers.adaptive import P_NAMES
 from autopilot.telemetry import EVENTS_ENTITY, TIMELINE, Telemetry, TelemetryError, blueprint
 
 RERUN_BIN = Path(rerun_cli.__file__).with_name("rerun")  # the real binary, not the Python wrapper
@@ -190,9 +191,58 @@ def test_spawn_without_display_fails_fast(tmp_path: Path, monkeypatch: pytest.Mo
         Telemetry(tmp_path / "run.rrd", spawn_viewer=True)
 
 
-def test_blueprint_builds_for_any_parameter_count() -> None:
-    assert blueprint() is not None
-    assert blueprint(n_params=3) is not None
+BlueprintEntities = dict[str, dict[str, list[object]]]
+
+
+def saved_blueprint(path: Path) -> BlueprintEntities:
+    """The blueprint store of an .rrd/.rbl file: each blueprint entity's last value per component."""
+    reader = RrdReader(path)
+    (store,) = reader.blueprints()
+    found: BlueprintEntities = defaultdict(dict)
+    for chunk in reader.stream(store=store):
+        batch = chunk.to_record_batch()
+        # Component columns only ("Archetype:field"): the log_time column holds ns timestamps
+        # that pyarrow cannot turn into datetimes.
+        found[chunk.entity_path].update(
+            {name: batch.column(name).to_pylist()[-1] for name in batch.schema.names if ":" in name}
+        )
+    return found
+
+
+def parameter_plots(entities: BlueprintEntities) -> list[list[object]]:
+    """Entity queries of the views in the "Parameter estimates" grid, in layout order."""
+    (grid,) = [e for e in entities.values()
+               if e.get("ContainerBlueprint:display_name") == ["Parameter estimates"]]
+    return [entities[f"/{child}/ViewContents"]["ViewContents:query"]
+            for child in grid["ContainerBlueprint:contents"]]
+
+
+def p_hat_queries(entities: BlueprintEntities) -> set[object]:
+    """Every p_hat entity that any view of the blueprint shows."""
+    return {q for e in entities.values() for q in e.get("ViewContents:query", [])
+            if str(q).startswith("p_hat/")}
+
+
+@pytest.mark.parametrize("n_params", [1, 3, 8, 12])
+def test_blueprint_lays_out_one_plot_per_parameter(tmp_path: Path, n_params: int) -> None:
+    # Read back what the viewer receives: one plot per parameter, p_hat/i over p_true/i, for
+    # i = 1 .. n and for no other p_hat (a grid one short or one long would lose or invent one).
+    path = tmp_path / "layout.rbl"
+    blueprint(n_params=n_params).save("auv_autopilot", path)
+    entities = saved_blueprint(path)
+    assert parameter_plots(entities) == [[f"p_hat/{i}", f"p_true/{i}"] for i in range(1, n_params + 1)]
+    assert p_hat_queries(entities) == {f"p_hat/{i}" for i in range(1, n_params + 1)}
+
+
+def test_recording_blueprint_shows_every_estimate_the_controller_logs(tmp_path: Path) -> None:
+    # The default layout, as Telemetry sends it into a recording, plots exactly the names the
+    # adaptive controller logs (P_NAMES, p_hat/1 .. p_hat/8).
+    path = tmp_path / "run.rrd"
+    with Telemetry(path) as tel:
+        tel.scalars(0.0, dict.fromkeys(P_NAMES, 1.0))
+    entities = saved_blueprint(path)
+    assert p_hat_queries(entities) == set(P_NAMES)
+    assert [plot[0] for plot in parameter_plots(entities)] == list(P_NAMES)
 
 
 @needs_rerun_cli

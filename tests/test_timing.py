@@ -1,0 +1,370 @@
+"""The timing logic of both programs on a simulated clock: exact to the step, no sleeps, no sockets.
+
+The vehicle (plant_sim.vehicle) and the autopilot's loop (autopilot.loop) read time only
+from an injected clock and wait only in `endpoint.receive`; given a SimEndpoint, every wait
+jumps the SimClock to the next delivery, so each deadline below is a known answer. The other
+end of each link is a scripted peer (the helper classes at the top).
+
+Tolerances: 1e-9 s where only float rounding separates the answer from the arithmetic; the
+loop's own granularity where it has one (stated at the assertion).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from autopilot.controllers.feedback_linearization import FeedbackLinearization
+from autopilot.core import Actuation, AutopilotCore
+from autopilot.loop import ControlLoop, LoopConfig
+from autopilot.reference import PAPER_REFERENCE
+from autopilot.supervisor import DISARM_SETTLE_S, NEUTRAL_PERIOD_S
+from autopilot.telemetry import Telemetry
+from link import messages as m
+from link.cli import ControlLostError, PeerLostError
+from link.clock import SimClock
+from link.coefficients import PAPER
+from link.simlink import SimEndpoint
+from link.watch import Periodic
+from plant_sim.params import PlantParams
+from plant_sim.plant import Plant
+from plant_sim.vehicle import Vehicle, VehicleConfig
+
+EPS = 1e-9  # s: float rounding of sums of clock times
+DT = 1e-3  # s: the plant's step and the autopilot's nominal period
+CONTROLS = (2.0**-10, -(2.0**-9))  # normalized rudders, exact in float32 (0.977 rad, -1.95 rad)
+WAKE_PAD_S = 1e-4  # autopilot.loop.run waits min(0.1, supervisor.wake(now) + 1e-4): a deadline is met
+# at most this late (the loop's wait granularity)
+ARM = 400
+CONTROLLER_BEAT = m.Heartbeat(m.MAV_TYPE_ONBOARD_CONTROLLER, m.MAV_AUTOPILOT_INVALID)
+
+
+def stamp_of(msg: m.Odometry) -> int:
+    return round(msg.time_s * 1e6)
+
+
+def times(sent: list[tuple[float, object]]) -> np.ndarray:
+    return np.array([t for t, _ in sent])
+
+
+# --- scripted peers ---------------------------------------------------------------------------
+class ScriptedController:
+    """The controller (1/191) a vehicle under test talks to: arms it at once, then answers each
+    ODOMETRY with a heartbeat and CONTROLS stamped with the state's time_usec, except while
+    silent (clock time in [silent_from, silent_until)), for stamps at or after `quit_at_us`,
+    and the first time it sees a stamp in `drop_once`."""
+
+    def __init__(self, clock: SimClock, *, silent_from: float = math.inf, silent_until: float = math.inf,
+                 quit_at_us: float = math.inf, drop_once: tuple[int, ...] = ()) -> None:
+        self.link = SimEndpoint(clock, (1, 1), (1, 191), on_send=self.on_send)
+        self.silent_from, self.silent_until, self.quit_at_us = silent_from, silent_until, quit_at_us
+        self.drop_once = set(drop_once)
+        self.answered: list[tuple[float, int]] = []  # (clock time, stamp)
+        self.link.deliver(m.CommandLong(ARM, (1.0, 0, 0, 0, 0, 0, 0), 1, 1), at=clock.now())
+
+    def on_send(self, msg: m.Message, now: float) -> None:
+        if type(msg) is not m.Odometry:
+            return
+        stamp = stamp_of(msg)
+        if self.silent_from <= now < self.silent_until or stamp >= self.quit_at_us:
+            return
+        if stamp in self.drop_once:
+            self.drop_once.discard(stamp)
+            return
+        self.link.deliver(CONTROLLER_BEAT)
+        self.link.deliver(m.ActuatorTarget(stamp * 1e-6, CONTROLS, 1, 1, stamp))
+        self.answered.append((now, stamp))
+
+
+class ScriptedVehicle:
+    """The vehicle an autopilot under test talks to (ids `ids`): a 1 Hz HEARTBEAT (submarine,
+    armed flag as it stands), COMMAND_ACK ACCEPTED to every arm/disarm, ODOMETRY as `stream`
+    schedules it. At each time in `disarm_at` someone else disarms it; with `stale_beat` a
+    disarmed heartbeat sent before the arm arrives 0.5 ms after the arm's ACK."""
+
+    def __init__(self, clock: SimClock, *, ids: tuple[int, int] = (1, 1), disarm_at: tuple[float, ...] = (),
+                 stale_beat: bool = False) -> None:
+        self.link = SimEndpoint(clock, (1, 191), ids, on_send=self.on_send)
+        self.armed = False
+        self.arms: list[float] = []  # clock times of the arm commands (param1 = 1) received
+        self.beats: list[tuple[float, bool]] = []  # (clock time, armed) of each heartbeat said
+        self._disarms = sorted(disarm_at)
+        self._stale = stale_beat
+        self._beat = Periodic(1.0)
+        self.on_send(None, clock.now())
+
+    def heartbeat(self, at: float, armed: bool) -> None:
+        base = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (m.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+        self.link.deliver(m.Heartbeat(m.MAV_TYPE_SUBMARINE, m.MAV_AUTOPILOT_GENERIC, base), at)
+        self.beats.append((at, armed))
+
+    def stream(self, t0: float, t1: float, stamp0: float, period: float = DT) -> None:
+        """ODOMETRY delivered at t0 + k period (k < (t1 - t0) / period), stamped stamp0 + k period."""
+        s0, p_us = round(stamp0 * 1e6), round(period * 1e6)
+        for k in range(round((t1 - t0) / period)):
+            us = s0 + k * p_us
+            self.link.deliver(m.Odometry(us * 1e-6, 0.0, 0.0, 5.0, 0.0, 1.0, 0.0, 0.0, 0.0), t0 + k * period)
+
+    def on_send(self, msg: m.Message | None, now: float) -> None:
+        while self._disarms and now >= self._disarms[0]:
+            self._disarms.pop(0)
+            self.armed = False
+        if type(msg) is m.CommandLong and msg.command == ARM:
+            self.armed = msg.params[0] == 1.0
+            if self.armed:
+                self.arms.append(now)
+            self.link.deliver(m.CommandAck(ARM, m.MAV_RESULT_ACCEPTED, 1, 191), now)
+            if self.armed and self._stale:
+                self._stale = False
+                self.heartbeat(now + 5e-4, False)
+        if self._beat.due(now):
+            self.heartbeat(now, self.armed)
+
+
+def vehicle(clock: SimClock, link: SimEndpoint, **cfg: object) -> Vehicle:
+    return Vehicle(VehicleConfig(**cfg), Plant(PlantParams()), link, clock)
+
+
+def control_loop(clock: SimClock, link: SimEndpoint, **cfg: object) -> ControlLoop:
+    core = AutopilotCore(FeedbackLinearization(PAPER, 5.0), PAPER_REFERENCE, DT)
+    return ControlLoop(LoopConfig(**cfg), core, Actuation(), link, Telemetry(None), clock)
+
+
+def texts(link: SimEndpoint, start: str) -> list[float]:
+    return [t for t, s in link.sent_of(m.StatusText) if s.text.startswith(start)]
+
+
+def targets(link: SimEndpoint) -> list[tuple[float, m.ActuatorTarget]]:
+    return link.sent_of(m.ActuatorTarget)
+
+
+def is_neutral(tgt: m.ActuatorTarget) -> bool:
+    return tgt.controls[:2] == (0.0, 0.0)
+
+
+# --- the vehicle ------------------------------------------------------------------------------
+def test_vehicle_realtime_failsafe_latency_neutral_and_recovery():
+    clock = SimClock()
+    ctl = ScriptedController(clock, silent_from=1.0005, silent_until=2.0005)
+    v = vehicle(clock, ctl.link, mode="realtime", duration=3.0, failsafe_timeout=0.5)
+    v.run()
+
+    last_word = max(t for t, _ in ctl.answered if t < 1.0005)  # the step at 1.000
+    (t_lost,) = texts(ctl.link, "failsafe: controller link lost")
+    (t_clear,) = texts(ctl.link, "failsafe cleared")
+    (latency,) = v.failsafe_latencies
+    assert 0.5 < latency <= 0.5 + DT + EPS  # within the timeout plus one step, never before
+    assert t_lost - last_word == pytest.approx(latency, abs=EPS)
+    resumed = min(t for t, _ in ctl.answered if t >= 2.0005)
+    assert t_clear - resumed == pytest.approx(DT, abs=EPS)  # the first step after it is heard again
+
+    # Rudders applied at step j (trace row j, applied at clock time j DT): neutral from the
+    # failsafe's step to the clearing step, the controller's command otherwise.
+    data = v.trace.array()
+    j_lost, j_clear = round(t_lost / DT), round(t_clear / DT)
+    applied = data[1:, 6:8] / v.full_scale  # alpha_s, alpha_b
+    rows = np.arange(1, len(data))
+    held = (rows >= j_lost) & (rows < j_clear)
+    assert np.all(applied[held] == 0.0) and held.sum() == j_clear - j_lost
+    assert np.all(applied[~held] == CONTROLS)
+    outputs = [(t, o.outputs) for t, o in ctl.link.sent_of(m.ActuatorOutputs) if t > 0]
+    assert all(out == ((0.0, 0.0) if t_lost - EPS <= t < t_clear - EPS else CONTROLS) for t, out in outputs)
+    assert sum(out == (0.0, 0.0) for _, out in outputs) == 25  # ACTUATOR_OUTPUT_STATUS every 20 steps
+
+
+def test_vehicle_lockstep_says_the_state_again_after_lockstep_resend():
+    clock = SimClock()
+    dropped = 100_000  # the answer to the state at 0.1 s is lost
+    ctl = ScriptedController(clock, drop_once=(dropped,))
+    v = vehicle(clock, ctl.link, duration=0.3, lockstep_resend=0.25)
+    v.run()
+
+    odo = ctl.link.sent_of(m.Odometry)
+    said = [t for t, o in odo if stamp_of(o) == dropped]
+    assert said == [0.0, 0.25]  # once, then exactly lockstep_resend later (clock stood still until then)
+    stamps = [stamp_of(o) for _, o in odo]
+    assert len(stamps) == len(set(stamps)) + 1  # no other state said twice
+    assert v.plant.k == 300 and v.accepted_targets == 300
+
+
+def test_vehicle_lockstep_timeout_raises_after_exactly_lockstep_timeout():
+    clock = SimClock()
+    ctl = ScriptedController(clock, quit_at_us=50_000)  # answers the states before 0.05 s only
+    v = vehicle(clock, ctl.link, duration=1.0, lockstep_timeout=5.0, lockstep_resend=0.25)
+    with pytest.raises(PeerLostError, match="lockstep: no rudder command"):
+        v.run()
+    said = [t for t, o in ctl.link.sent_of(m.Odometry) if stamp_of(o) == 50_000]
+    assert said == [0.25 * j for j in range(20)]  # the state, then resent every 0.25 s (exact binary)
+    assert clock.now() - said[0] == 5.0  # lockstep_timeout after the state was first said
+    assert clock.now() - said[-1] == 0.25  # and before a 21st saying was due
+    assert v.plant.k == 50
+
+
+def test_vehicle_realtime_reanchors_after_a_stall():
+    clock = SimClock()
+    stalled = []
+
+    def stall(msg: m.Message, now: float) -> None:
+        if type(msg) is m.Odometry and stamp_of(msg) == 500_000 and not stalled:
+            stalled.append(now)
+            clock.advance(1.0)  # the process stops for 1 s right after sending the state at 0.5 s
+
+    link = SimEndpoint(clock, (1, 1), (1, 191), on_send=stall)
+    v = vehicle(clock, link, mode="realtime", duration=1.0)
+    v.run()
+
+    assert v.reanchors == 1
+    sends = times(link.sent_of(m.Odometry))
+    assert len(sends) == 1001  # steps 0..1000, none skipped, none doubled
+    gaps = np.diff(sends)
+    stall_at = int(np.argmax(gaps))
+    assert sends[stall_at] == stalled[0] == pytest.approx(0.5, abs=EPS)
+    assert gaps[stall_at] == pytest.approx(1.0, abs=EPS)  # the stall; the next step goes out at once
+    assert np.all(np.abs(np.delete(gaps, stall_at) - DT) < EPS)  # one period each, before and after
+
+
+def test_vehicle_stall_while_the_controller_talks_is_not_a_failsafe():
+    clock = SimClock()
+    ctl = ScriptedController(clock)
+
+    def stall(msg: m.Message, now: float) -> None:
+        ctl.on_send(msg, now)
+        if type(msg) is m.Odometry and stamp_of(msg) == 500_000:
+            for k in range(1, 10):  # the controller keeps beating while the vehicle is stopped
+                ctl.link.deliver(CONTROLLER_BEAT, now + 0.1 * k)
+            clock.advance(1.0)
+
+    ctl.link.on_send = stall
+    v = vehicle(clock, ctl.link, mode="realtime", duration=1.0, failsafe_timeout=0.5)
+    v.run()
+    assert v.reanchors == 1
+    assert v.failsafe_latencies == [] and texts(ctl.link, "failsafe") == []  # what waited was read first
+    assert np.all(v.trace.array()[1:, 6:8] / v.full_scale == CONTROLS)
+
+
+# --- the autopilot ----------------------------------------------------------------------------
+def test_autopilot_holds_neutral_after_hold_timeout_and_resumes():
+    clock = SimClock()
+    veh = ScriptedVehicle(clock, ids=(7, 1))
+    veh.stream(0.001, 1.0, 0.001)  # last state at 0.999
+    veh.stream(1.5, 3.5, 1.5)  # back after 0.501 s of silence
+    loop = control_loop(clock, veh.link, duration=3.0, hold_timeout=0.3)
+    loop.run()
+
+    sent = targets(veh.link)
+    neutral = [(t, c) for t, c in sent if is_neutral(c)]
+    t_first = neutral[0][0]
+    t_last, last = max(((t, c) for t, c in sent if t < t_first), key=lambda x: x[0])
+    assert t_last == pytest.approx(0.999, abs=EPS)
+    assert 0.3 < t_first - t_last <= 0.3 + WAKE_PAD_S + EPS  # hold_timeout, met within the wait granularity
+    assert loop.supervisor.hold_latencies == [pytest.approx(t_first - t_last, abs=EPS)]
+    assert neutral[0][1].time_usec == last.time_usec == 999_000  # stamped with the last state's time
+    gaps = np.diff([t for t, _ in neutral])
+    assert np.all((gaps >= NEUTRAL_PERIOD_S - EPS) & (gaps <= NEUTRAL_PERIOD_S + WAKE_PAD_S + EPS))
+    # at 1.299 (or 1.2991), then every NEUTRAL_PERIOD_S + the wake pad: five before 1.5 either way
+    assert len(neutral) == loop.supervisor.neutral_sent == 5
+    assert all(t < 1.5 for t, _ in neutral)  # none once states return
+    after = [(t, c) for t, c in sent if t >= 1.5]
+    assert after[0][0] == 1.5 and after[0][1].time_usec == 1_500_000 and not is_neutral(after[0][1])
+    commands = [c for _, c in sent] + [c for _, c in veh.link.sent_of(m.CommandLong)]
+    assert {(c.target_system, c.target_component) for c in commands} == {(7, 1)}
+    assert loop.core.steps == 3000 - 500  # run time 0..2.999 less the 0.5 s without states
+
+
+@pytest.mark.parametrize("period, steps", [(0.02, 250), (0.1, 50)])
+def test_autopilot_measures_a_slow_vehicle_period_without_resyncs(period, steps):
+    clock = SimClock()
+    veh = ScriptedVehicle(clock)
+    veh.stream(period, 5.0 + 3 * period, period, period)
+    loop = control_loop(clock, veh.link, duration=5.0)  # nominal period DT = 1e-3
+    loop.run()
+    assert loop.resyncs == 0
+    # 20000 us * 1e-6 is 0.02 exactly; 100000 us * 1e-6 is 0.09999999999999999 (one ulp below 0.1).
+    assert loop.timebase.period == pytest.approx(period, abs=EPS)
+    assert loop.core.steps == steps  # run time 0 .. 5 - period
+
+
+def test_autopilot_resyncs_once_after_a_half_second_gap():
+    clock = SimClock()
+    veh = ScriptedVehicle(clock)
+    veh.stream(0.02, 1.0, 0.02, 0.02)  # last at 0.98
+    veh.stream(1.5, 5.5, 1.5, 0.02)  # an interval of 0.52 s > GAP_PERIODS * 0.02
+    loop = control_loop(clock, veh.link, duration=5.0)
+    loop.run()
+    assert loop.resyncs == 1
+    assert loop.timebase.period == 0.02
+
+
+def test_autopilot_detects_a_vehicle_restart_rearms_and_keeps_run_time():
+    clock = SimClock()
+    veh = ScriptedVehicle(clock, disarm_at=(1.0,))  # it reboots at 1.0: disarmed, time since boot 0.5 s
+    veh.stream(0.001, 1.0, 100.001)  # booted 100 s before
+    veh.heartbeat(1.0, False)  # the rebooted vehicle's first word
+    veh.stream(1.0, 2.5, 0.5)
+    loop = control_loop(clock, veh.link, duration=2.0)
+    loop.run()
+
+    assert loop.restarts == 1 and loop.rearms == 0
+    assert veh.arms == [0.0, 1.0]  # armed at the start, and again at the restart
+    arm_cmds = [t for t, c in veh.link.sent_of(m.CommandLong) if c.params[0] == 1.0]
+    assert arm_cmds == [0.0, 1.0]
+    t = loop.core.trace()["t"]
+    assert np.all(np.abs(np.diff(t) - DT) < EPS)  # run time goes on one period a state, across the restart
+    assert t[0] == 0.0 and t[-1] == pytest.approx(1.999, abs=EPS) and loop.t >= t[-1]
+
+
+def test_autopilot_run_time_starts_at_zero_whatever_the_vehicle_time():
+    clock = SimClock()
+    veh = ScriptedVehicle(clock)
+    veh.stream(0.001, 1.2, 36000.001)  # a vehicle up for 10 h
+    loop = control_loop(clock, veh.link, duration=1.0)
+    loop.run()
+
+    trace = loop.core.trace()
+    assert loop.core.steps == 1000  # duration / dt
+    assert trace["t"][0] == 0.0 and trace["t"][-1] == pytest.approx(1.0 - DT, abs=EPS)
+    assert np.all(np.abs(trace["t"] - DT * np.arange(1000)) < EPS)
+    assert list(trace["y_d"]) == [PAPER_REFERENCE(t).y_d for t in trace["t"]]  # the phase is run time's
+    assert loop.time_bases()["vehicle_time_at_run_start_s"] == pytest.approx(36000.001, abs=EPS)
+
+
+def test_autopilot_ends_the_run_when_disarmed_by_another():
+    clock = SimClock()
+    veh = ScriptedVehicle(clock, disarm_at=(1.0005,))
+    veh.stream(0.001, 4.0, 0.001)
+    loop = control_loop(clock, veh.link, duration=3.5)
+    with pytest.raises(ControlLostError, match="disarmed"):
+        loop.run()
+    seen = min(t for t, armed in veh.beats if not armed and t > 0)  # the first heartbeat saying so: 2.0
+    assert seen - 1.0005 <= 1.0  # heartbeats come once a second
+    # acted on DISARM_SETTLE_S after, at the first state (1 ms apart) from then
+    assert DISARM_SETTLE_S - EPS <= clock.now() - seen <= DISARM_SETTLE_S + DT + EPS
+    assert clock.now() - 1.0005 <= 1.0 + DISARM_SETTLE_S + DT + EPS
+    assert veh.arms == [0.0]
+
+
+def test_autopilot_rearms_once_then_ends_on_a_second_disarm():
+    clock = SimClock()
+    veh = ScriptedVehicle(clock, disarm_at=(1.0005, 3.0005))
+    veh.stream(0.001, 6.0, 0.001)
+    loop = control_loop(clock, veh.link, duration=5.5, rearm=True)
+    with pytest.raises(ControlLostError, match="disarmed"):
+        loop.run()
+    assert loop.rearms == 1
+    assert len(veh.arms) == 2 and veh.arms[1] == pytest.approx(2.0 + DISARM_SETTLE_S, abs=DT + EPS)
+    assert [c.params[0] for _, c in veh.link.sent_of(m.CommandLong)] == [1.0, 1.0]
+    second = min(t for t, armed in veh.beats if not armed and t > 3.0005)  # 4.0
+    assert DISARM_SETTLE_S - EPS <= clock.now() - second <= DISARM_SETTLE_S + DT + EPS
+
+
+def test_autopilot_ignores_a_disarmed_heartbeat_that_predates_its_arm():
+    clock = SimClock()
+    veh = ScriptedVehicle(clock, stale_beat=True)
+    veh.stream(0.001, 2.5, 0.001)
+    loop = control_loop(clock, veh.link, duration=2.0)
+    loop.run()  # no ControlLostError
+    assert (5e-4, False) in veh.beats  # it did arrive, 0.5 ms after the ACK: within HEARTBEAT_GRACE_S
+    assert loop.rearms == 0 and veh.arms == [0.0]
+    assert loop.core.steps == 2000
