@@ -78,7 +78,7 @@ class PairStarter:
 
     def __call__(self, sim_args: list[str] | tuple[str, ...] = (), ap_args: list[str] | tuple[str, ...] = (),
                  *, duration: float = 3.0, vehicle_first: bool = False, vehicle_listens: bool = False,
-                 name: str = "") -> Pair:
+                 name: str = "", vehicle_until: list[str] | None = None) -> Pair:
         d = self.tmp_path / name if name else self.tmp_path
         d.mkdir(parents=True, exist_ok=True)
         port = free_port()
@@ -87,6 +87,8 @@ class PairStarter:
             ap_url, sim_url = f"udpout:127.0.0.1:{port}", f"udpin:127.0.0.1:{port}"
         realtime = "realtime" in sim_args
         until = ["--until-disarmed"] if realtime else ["--duration", str(duration)]
+        if vehicle_until is not None:  # how the vehicle's run ends, if not as above ([]: when stopped)
+            until = vehicle_until
         ap_cmd = ["--connect", ap_url, "--run-dir", str(d / "ap"), "--duration", str(duration),
                   "--progress", "0.5", "--tlog", str(d / "autopilot.tlog"), *ap_args]
         sim_cmd = ["--connect", sim_url, *until, "--tlog", str(d / "vehicle.tlog"),
