@@ -140,6 +140,12 @@ def applied_only_from(vehicle_alpha: np.ndarray, commanded: np.ndarray, full_sca
     return bool(np.all(nearest <= 1e-6 * full_scale))
 
 
+def states_answered(summary: dict[str, Any]) -> int:
+    """States of the run either controlled or overtaken in the same poll (a backlog skipped):
+    on loopback, where nothing is lost, every state the vehicle published in the run."""
+    return summary["steps"] + summary["safety"]["refused"].get("skipped", 0)
+
+
 def wait_until(condition: Callable[[], bool], timeout: float, poll: float = 0.02) -> None:
     """Until condition() holds (re-checked every `poll` s), at most `timeout` s; else fail."""
     deadline = time.monotonic() + timeout

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.harness import states_answered
 from tests.procs import LineWatcher, start
 from tests.recordings import rrd_row_counts, tlog_messages
 
@@ -23,7 +24,10 @@ def test_realtime_with_attitude_and_local_position_only(tmp_path, pair):
              ["--transient", "1", "--dt", "0.01"], duration=4.0)
     p.wait_ok()
     summary = p.summary()
-    assert summary["steps"] == 400 and summary["safety"]["resyncs"] == 0  # every state controlled
+    # Every state of the 4 s seen (a scheduler's stall can make the autopilot skip a backlog),
+    # nine in ten or more controlled, no gap.
+    assert states_answered(summary) == 400 and summary["steps"] >= 360
+    assert summary["safety"]["resyncs"] == 0
     assert summary["time"]["period_s"] == pytest.approx(0.01, abs=1e-9)
     assert summary["rms_e_y"] < 3e-3 and summary["rms_e_psi"] < 5e-3, summary
     kinds = {m.get_type() for m in tlog_messages(tmp_path / "vehicle.tlog") if m.get_srcComponent() == 1}

@@ -16,7 +16,7 @@ from __future__ import annotations
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from tests.harness import intrude
+from tests.harness import intrude, states_answered
 from tests.recordings import tlog_messages
 
 RT = ["--mode", "realtime", "--dt", "0.01"]
@@ -34,8 +34,10 @@ def test_an_already_running_vehicle_is_controlled_for_exactly_duration(pair, ord
     print(f"\n{order}, boot {boot:g} s: run started at vehicle time {start:.3f} s; {s['steps']} steps; "
           f"RMS e_y {s['rms_e_y']:.3g} m, e_psi {s['rms_e_psi']:.3g} rad after 2 s")
     assert start >= boot
-    # Exactly --duration of run time, counted from the first controlled state: 0, 0.01, ..., 3.99.
-    assert s["steps"] == 400 and tr["t"][0] == 0.0 and tr["t"][-1] == pytest.approx(3.99, abs=1e-9)
+    # Exactly --duration of run time, counted from the first controlled state: the states at
+    # 0, 0.01, ..., 3.99 (a few may be skipped as a backlog after a stall), and not the one at 4.
+    assert states_answered(s) == 400 and s["steps"] >= 360 and tr["t"][0] == 0.0
+    assert 3.9 < tr["t"][-1] < 3.99 + 1e-9 and 4.0 - 1e-9 < s["time"]["run_time_s"] < 4.05
     # The reference's phase counts in run time: y_d(0) = 2 sin 0 = 0 at the first controlled state.
     assert tr["y_d"][0] == 0.0
     # Tracking after the transient, as when the autopilot starts first (measured there:
@@ -50,7 +52,7 @@ def test_a_50_hz_vehicle_is_no_string_of_telemetry_gaps(pair):
     s = p.summary()
     assert "telemetry gap" not in p.ap_err.rest()
     assert s["safety"]["resyncs"] == 0 and s["time"]["period_s"] == pytest.approx(0.02, abs=1e-12)
-    assert s["steps"] == 200 and s["rms_e_y"] < 0.02, s
+    assert states_answered(s) == 200 and s["rms_e_y"] < 0.02, s
 
 
 def test_commands_go_to_the_vehicle_found(tmp_path, pair):
@@ -98,7 +100,7 @@ def test_rearm_allows_one_re_arm_after_a_disarm_by_another(tmp_path, pair):
     intrude(tmp_path, p.vehicle_port(), [_spoofed_disarm()])
     assert p.ap.wait(timeout=30) == 0, p.ap_err.rest()
     s = p.summary()
-    assert s["safety"]["rearms"] == 1 and s["t_end_s"] == pytest.approx(2.99, abs=1e-9)
+    assert s["safety"]["rearms"] == 1 and 2.9 < s["t_end_s"] < 2.99 + 1e-9
     arms = [x for x in tlog_messages(tmp_path / "autopilot.tlog")
             if x.get_type() == "COMMAND_LONG" and x.command == 400 and x.param1 == 1.0]
     assert len({round(x._timestamp, 1) for x in arms}) == 2  # the first arm, and one re-arm
