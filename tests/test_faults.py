@@ -104,8 +104,11 @@ def test_bad_fault_flags_refused_with_one_line(flags, match):
 
 # --- runs -------------------------------------------------------------------------------------
 def test_realtime_tracking_under_10_percent_loss_and_20_ms_jitter(tmp_path):
-    proc = run("autopilot.hil", "--mode", "realtime", "--duration", "6", "--fault-loss", "0.1",
-               "--fault-jitter", "0.02", "--fault-seed", "1", "--run-dir", str(tmp_path), timeout=120)
+    # 100 Hz: at 1 kHz, beside two CPU-bound processes on this 2-core machine, the autopilot
+    # was once starved for the vehicle's 0.5 s failsafe timeout; 20 ms of jitter is 2 periods.
+    proc = run("autopilot.hil", "--mode", "realtime", "--dt", "0.01", "--duration", "6",
+               "--fault-loss", "0.1", "--fault-jitter", "0.02", "--fault-seed", "1",
+               "--run-dir", str(tmp_path), timeout=120)
     assert proc.returncode == 0, proc.stderr
     s = json.loads((tmp_path / "summary.json").read_text())
     ap_faults, veh_faults = s["link"]["faults"], s["vehicle"]["link"]["faults"]
@@ -116,7 +119,7 @@ def test_realtime_tracking_under_10_percent_loss_and_20_ms_jitter(tmp_path):
           f"{s['safety']['refused'].get('stale', 0)}, vehicle {s['vehicle']['refused']['stale']}")
     assert 0.08 < veh_faults["dropped"] / veh_faults["offered"] < 0.12
     assert 0.07 < ap_faults["dropped"] / ap_faults["offered"] < 0.13
-    # Clean real-time runs on this machine: RMS e_y 0.007-0.009 m, peak 0.039 m; RMS e_psi 0.002 rad.
+    # Measured at 100 Hz with these faults: RMS e_y 0.012 m (peak 0.022), e_psi 0.017 rad (peak 0.030).
     assert s["rms_e_y"] < 0.03 and s["peak_e_y"] < 0.1, s
     assert s["rms_e_psi"] < 0.03 and s["peak_e_psi"] < 0.1, s
     assert s["vehicle"]["failsafes"] == 0 and s["vehicle"]["nonfinite_state_values"] == 0

@@ -289,5 +289,9 @@ def test_file_and_live_viewer_at_once(tmp_path: Path) -> None:
         assert live_rows(live, "/error/psi", len(expected)) == expected
     finally:
         receiver.send_signal(signal.SIGINT)
-        receiver.wait(timeout=10)
+        try:  # it has saved what it got (checked above); on a busy machine its exit can take a while
+            receiver.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            receiver.kill()
+            receiver.wait(timeout=10)
     assert scalar_values(read_temporal(tmp_path / "file.rrd")["/error/psi"]) == expected

@@ -92,10 +92,10 @@ def main() -> int:
     def read_progress() -> None:
         assert proc.stderr is not None
         for line in proc.stderr:
-            found = re.search(r"model time ([\d.]+) s", line)
+            found = re.search(r"run time ([\d.]+) s", line)
             if found:
                 model["t"] = float(found.group(1))
-            elif "model time" not in line:
+            elif "run time" not in line:
                 sys.stderr.write("  " + line)
 
     threading.Thread(target=read_progress, daemon=True).start()
