@@ -13,6 +13,8 @@ tests/test_timing.py's, on the simulated clock.
 
 from __future__ import annotations
 
+import math
+
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -45,14 +47,20 @@ def test_an_already_running_vehicle_is_controlled_for_exactly_duration(pair, ord
     assert s["rms_e_y"] < 4e-3 and s["rms_e_psi"] < 6e-3, s
 
 
-def test_a_50_hz_vehicle_is_no_string_of_telemetry_gaps(pair):
-    """The autopilot's --dt left at its 1 ms default: the period is measured (20 ms)."""
-    p = pair(["--mode", "realtime", "--dt", "0.02"], ["--transient", "2"], duration=4.0)
+@pytest.mark.parametrize(("period", "states"), [(0.02, 200), (0.1, 40)])
+def test_a_slow_vehicle_is_no_string_of_telemetry_gaps(pair, period, states):
+    """The autopilot's --dt left at its 1 ms default: the period is measured (50 Hz, 10 Hz).
+
+    Before, the gap threshold was 25 x --dt = 25 ms: the 10 Hz vehicle's every state was a
+    "gap" (27 resyncs in 27 steps, measured on the previous commit)."""
+    p = pair(["--mode", "realtime", "--dt", str(period)], ["--transient", "2"], duration=4.0)
     p.wait_ok()
     s = p.summary()
     assert "telemetry gap" not in p.ap_err.rest()
-    assert s["safety"]["resyncs"] == 0 and s["time"]["period_s"] == pytest.approx(0.02, abs=1e-12)
-    assert states_answered(s) == 200 and s["rms_e_y"] < 0.02, s
+    assert s["safety"]["resyncs"] == 0 and s["time"]["period_s"] == pytest.approx(period, abs=1e-12)
+    assert states_answered(s) == states and math.isfinite(s["rms_e_y"]), s
+    if period == 0.02:
+        assert s["rms_e_y"] < 0.02, s
 
 
 def test_commands_go_to_the_vehicle_found(tmp_path, pair):
