@@ -23,6 +23,7 @@ import numpy as np
 from autopilot.cli import add_controller_args, settings_from
 from autopilot.summary import format_summary, write_summary
 from link.cli import EXIT_LINK, EXIT_OK, Interrupted, OneLineParser, run_main
+from link.clock import WALL
 from link.faults import FAULT_FLAGS, add_fault_args
 from link.signing import write_key
 
@@ -135,8 +136,8 @@ class Pair:
         self.procs = {"autopilot": self.ap, "auv-sim": self.sim}
 
     def wait(self, timeout: float) -> dict[str, int]:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
+        deadline = WALL.now() + timeout
+        while WALL.now() < deadline:
             for name, p in self.procs.items():
                 rc = p.poll()
                 if rc is not None and rc != 0:

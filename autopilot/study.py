@@ -33,6 +33,7 @@ from autopilot.controllers.adaptive import AdaptiveComputedTorque, b_inv_det, no
 from autopilot.core import Actuation, AutopilotCore, measurement_from_odometry
 from autopilot.estimation import AccelerationEstimator
 from link.cli import EXIT_OK, OneLineParser, run_main
+from link.clock import WALL
 from link.codec import PymavlinkCodec
 from plant_sim import cli as sim_cli
 from plant_sim.params import PlantParams
@@ -228,7 +229,7 @@ def evaluate_udp(scenario: Scenario, case: Case, duration: float, dt: float) -> 
 def progress(done: int, total: int, label: str, start: float) -> None:
     width = 30
     filled = round(width * done / total)
-    rate = (time.monotonic() - start) / max(done, 1)
+    rate = (WALL.now() - start) / max(done, 1)
     eta = rate * (total - done)
     sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} "
                      f"{label[:40]:40s} eta {eta:4.0f} s")
@@ -315,7 +316,7 @@ def selected(args: argparse.Namespace) -> list[tuple[Scenario, Case]]:
 def run_all(runs: list[tuple[Scenario, Case]], args: argparse.Namespace) -> list[dict[str, Any]]:
     fn = evaluate_udp if args.udp else evaluate
     jobs = 1 if args.udp else max(1, args.jobs)  # a UDP run already occupies two processes
-    start, results = time.monotonic(), []
+    start, results = WALL.now(), []
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = {pool.submit(fn, s, c, args.duration, args.dt): (s, c) for s, c in runs}
         for i, fut in enumerate(as_completed(futures), start=1):
@@ -336,9 +337,9 @@ def main(argv: list[str] | None = None) -> int:
         runs = selected(args)
         out = args.out or Path("logs") / f"study-{time.strftime('%Y%m%d-%H%M%S')}"
         out.mkdir(parents=True, exist_ok=True)
-        start = time.monotonic()
+        start = WALL.now()
         results = run_all(runs, args)
-        wall = time.monotonic() - start
+        wall = WALL.now() - start
         print(table(results))
         plots = [] if args.no_plots or args.udp else plot(results, out)
         doc = {"duration_s": args.duration, "dt_s": args.dt, "steady_from_s": STEADY_FRACTION * args.duration,

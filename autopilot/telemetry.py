@@ -29,7 +29,6 @@ import math
 import os
 import shutil
 import sys
-import time
 import uuid
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -39,6 +38,8 @@ import numpy as np
 import numpy.typing as npt
 import rerun as rr
 import rerun.blueprint as rrb
+
+from link.clock import WALL, Clock
 
 logger = logging.getLogger(__name__)
 
@@ -143,7 +144,9 @@ class Telemetry:
         application_id: str = "auv_autopilot",
         recording_name: str | None = None,
         batch_size: int = 1000,
+        clock: Clock = WALL,
     ) -> None:
+        self._clock = clock  # wall time: when a live viewer is flushed to
         if batch_size < 1:
             raise ValueError(f"batch_size must be at least 1, got {batch_size}")
         if spawn_viewer and connect_url is not None:
@@ -155,7 +158,7 @@ class Telemetry:
         self._n_events = 0
         self._closed = False
         self._live = spawn_viewer or connect_url is not None
-        self._next_live_flush = time.monotonic() + LIVE_FLUSH_INTERVAL_S
+        self._next_live_flush = self._clock.now() + LIVE_FLUSH_INTERVAL_S
         self._rec: rr.RecordingStream | None = None
         if self.rrd_path is not None or self._live:
             self._rec = self._open(application_id, recording_name, spawn_viewer, connect_url)
@@ -279,7 +282,7 @@ class Telemetry:
         for name, path in self._paths.items():
             if path.t:
                 self._send_path(name, path)
-        self._next_live_flush = time.monotonic() + LIVE_FLUSH_INTERVAL_S
+        self._next_live_flush = self._clock.now() + LIVE_FLUSH_INTERVAL_S
 
     def close(self) -> None:
         """Flush, then finish the recording so the .rrd is complete; later calls do nothing."""
@@ -317,7 +320,7 @@ class Telemetry:
             raise TelemetryError(f"telemetry {self.rrd_path} is closed")
 
     def _flush_if_due(self) -> None:
-        if time.monotonic() >= self._next_live_flush:
+        if self._clock.now() >= self._next_live_flush:
             self.flush()
 
     def _new_series(self, name: str) -> _Series:

@@ -1,4 +1,4 @@
-"""Clocks: the one place the loops read the time, so that tests can drive it by hand.
+"""Clocks: the one place the programs read the time, so that tests can drive it by hand.
 
 Three time bases run through the system and are never mixed:
 
@@ -22,7 +22,12 @@ from typing import Protocol
 
 class Clock(Protocol):
     def now(self) -> float:
-        """Seconds on a monotonic scale (its origin means nothing)."""
+        """Seconds on a monotonic scale (its origin means nothing): deadlines and intervals."""
+        ...
+
+    def unix(self) -> float:
+        """Seconds since the Unix epoch: only for stamps that must be calendar time (signing
+        timestamps, tlog records), never for a deadline."""
         ...
 
 
@@ -34,6 +39,9 @@ class MonotonicClock:
     def now(self) -> float:
         return time.monotonic()
 
+    def unix(self) -> float:
+        return time.time()
+
     def __repr__(self) -> str:
         return "MonotonicClock()"
 
@@ -41,13 +49,17 @@ class MonotonicClock:
 class SimClock:
     """A clock that moves only when advanced (by a test, or by a simulated link while it waits)."""
 
-    __slots__ = ("t",)
+    __slots__ = ("epoch", "t")
 
-    def __init__(self, start: float = 0.0) -> None:
+    def __init__(self, start: float = 0.0, epoch: float = 1_765_000_000.0) -> None:
         self.t = float(start)
+        self.epoch = epoch  # Unix s at t = 0 (December 2025): calendar stamps move with the clock
 
     def now(self) -> float:
         return self.t
+
+    def unix(self) -> float:
+        return self.epoch + self.t
 
     def advance(self, seconds: float) -> None:
         if not (math.isfinite(seconds) and seconds >= 0):

@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 import link  # noqa: F401  (sets MAVLINK20 before pymavlink is imported)
 from link import messages as m
+from link.clock import WALL, Clock
 from link.signing import Signer, SigningConfig
 
 _COV_UNKNOWN = [math.nan] + [0.0] * 20  # first element NaN: "unknown" (ODOMETRY spec); zeros let
@@ -59,12 +60,13 @@ class PymavlinkCodec:
     parses, without a key, so that signatures are checked by link.signing (see there why).
     """
 
-    def __init__(self, system: int, component: int, signing: SigningConfig | None = None) -> None:
+    def __init__(self, system: int, component: int, signing: SigningConfig | None = None,
+                 clock: Clock = WALL) -> None:
         self.mav = mavlink2.MAVLink(None, srcSystem=system, srcComponent=component)
         self._parser = mavlink2.MAVLink(None, srcSystem=system, srcComponent=component)
         self._parser.robust_parsing = True
         self.system, self.component = system, component
-        self.signer = Signer(signing, self.mav) if signing is not None else None
+        self.signer = Signer(signing, self.mav, clock) if signing is not None else None
         self.stats = CodecStats()
         self._last_seq: dict[tuple[int, int], int] = {}
         self.frames: list[bytearray] | None = None  # when a list, decode() appends each well-formed frame

@@ -5,11 +5,11 @@ from __future__ import annotations
 import contextlib
 import os
 import select
-import time
 from pathlib import Path
 from typing import Any
 
 from link import cli
+from link.clock import WALL, Clock
 from link.codec import PymavlinkCodec
 from link.faults import FaultSpec, FaultyTransport
 from link.messages import Message, Received
@@ -31,17 +31,18 @@ class Endpoint:
     """
 
     def __init__(self, url: str, system: int, component: int, tlog: Path | str | None = None,
-                 signing: SigningConfig | None = None, faults: FaultSpec | None = None) -> None:
+                 signing: SigningConfig | None = None, faults: FaultSpec | None = None,
+                 clock: Clock = WALL) -> None:
         if not (1 <= system <= 255 and 0 <= component <= 255):
             raise ValueError(f"system id must be 1-255 and component id 0-255, got {system}, {component}")
-        self.url = url
+        self.url, self.clock = url, clock
         self.raw = open_transport(url)
-        self.faulty = FaultyTransport(self.raw, faults, f"{system}/{component}") if faults else None
+        self.faulty = FaultyTransport(self.raw, faults, f"{system}/{component}", clock) if faults else None
         self.transport: Any = self.faulty or self.raw
         self.datagram = bool(getattr(self.raw, "datagram", False))
         self._heard = self.raw.heard if self.datagram and getattr(self.raw, "listen", False) else None
-        self.codec = PymavlinkCodec(system, component, signing)
-        self.tlog = TlogWriter(tlog) if tlog is not None else None
+        self.codec = PymavlinkCodec(system, component, signing, clock)
+        self.tlog = TlogWriter(tlog, clock) if tlog is not None else None
         if self.tlog is not None:
             self.codec.frames = []
         self.signing = signing is not None
@@ -111,7 +112,7 @@ class Endpoint:
         if self.faulty is not None:
             due = self.faulty.next_due()
             if due is not None:
-                timeout = min(timeout, due - time.monotonic())
+                timeout = min(timeout, due - self.clock.now())
         fds = [self.raw.fileno()] if cli.wakeup_fd is None else [self.raw.fileno(), cli.wakeup_fd]
         readable, _, _ = select.select(fds, [], [], max(timeout, 0.0))
         if cli._stopped is not None:

@@ -25,8 +25,9 @@ import argparse
 import heapq
 import math
 import random
-import time
 from dataclasses import asdict, dataclass
+
+from link.clock import WALL, Clock
 
 REORDER_MAX_HOLD_S = 0.05
 
@@ -71,9 +72,10 @@ class FaultStats:
 class FaultyTransport:
     """A transport whose writes are impaired per `FaultSpec`; reads pass through."""
 
-    def __init__(self, inner: object, spec: FaultSpec, salt: str = "") -> None:
+    def __init__(self, inner: object, spec: FaultSpec, salt: str = "", clock: Clock = WALL) -> None:
         self.inner = inner
         self.spec = spec
+        self.clock = clock
         self.rng = random.Random(f"{spec.seed}/{salt}")  # str seeds hash deterministically
         self.stats = FaultStats()
         self._queue: list[tuple[float, int, bytes]] = []
@@ -84,7 +86,7 @@ class FaultyTransport:
         return getattr(self.inner, name)
 
     def write(self, data: bytes) -> None:
-        now = time.monotonic()
+        now = self.clock.now()
         self.pump(now)
         s, rng = self.spec, self.rng
         lose, dup, hold = rng.random(), rng.random(), rng.random()
@@ -119,7 +121,7 @@ class FaultyTransport:
 
     def pump(self, now: float | None = None) -> None:
         """Send every datagram whose release time has come."""
-        now = time.monotonic() if now is None else now
+        now = self.clock.now() if now is None else now
         if self._held is not None and self._held[0] <= now:
             self._release_held(now, now)
         q = self._queue

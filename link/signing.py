@@ -29,10 +29,11 @@ import hmac
 import os
 import secrets
 import stat
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from link.clock import WALL, Clock
 
 KEY_LEN = 32
 SIGNATURE_BLOCK_LEN = 13  # link id (1), timestamp (6), signature (6)
@@ -50,7 +51,7 @@ class SigningError(ValueError):
 
 def now_timestamp(unix_s: float | None = None) -> int:
     """The signing clock: 10 us units since 2015-01-01 00:00 UTC."""
-    return int(((time.time() if unix_s is None else unix_s) - EPOCH_2015_UNIX_S) * 100_000)
+    return int(((WALL.unix() if unix_s is None else unix_s) - EPOCH_2015_UNIX_S) * 100_000)
 
 
 def key_from_passphrase(passphrase: str) -> bytes:
@@ -118,19 +119,19 @@ class SigningConfig:
 class Signer:
     """Signs through a pymavlink MAVLink object and checks incoming frames."""
 
-    def __init__(self, cfg: SigningConfig, mav: Any) -> None:
-        self.key = cfg.key
+    def __init__(self, cfg: SigningConfig, mav: Any, clock: Clock = WALL) -> None:
+        self.key, self.clock = cfg.key, clock
         self.signing = mav.signing
         self.signing.secret_key = cfg.key
         self.signing.link_id = cfg.link_id
         self.signing.sign_outgoing = True
-        self.signing.timestamp = now_timestamp()
+        self.signing.timestamp = now_timestamp(clock.unix())
         self.streams: dict[tuple[int, int, int], int] = {}  # only streams with a good signature
         self._keyed = hashlib.sha256(cfg.key)
 
     def before_send(self) -> None:
         """Keep the outgoing timestamp at least the wall clock (pymavlink adds 1 per packet)."""
-        now = now_timestamp()
+        now = now_timestamp(self.clock.unix())
         if now > self.signing.timestamp:
             self.signing.timestamp = now
 
@@ -149,7 +150,7 @@ class Signer:
         if last is not None:
             if stamp <= last:
                 return REPLAY
-        elif stamp + NEW_STREAM_WINDOW < max(self.signing.timestamp, now_timestamp()):
+        elif stamp + NEW_STREAM_WINDOW < max(self.signing.timestamp, now_timestamp(self.clock.unix())):
             return REPLAY  # a stream new to us but older than a minute: recorded earlier
         self.streams[stream] = stamp
         if stamp > self.signing.timestamp:

@@ -12,16 +12,17 @@ from __future__ import annotations
 import logging
 import os
 import struct
-import time
 from pathlib import Path
+
+from link.clock import WALL, Clock
 
 _STAMP = struct.Struct(">Q")
 log = logging.getLogger(__name__)
 
 
 class TlogWriter:
-    def __init__(self, path: Path | str) -> None:
-        self.path = Path(path)
+    def __init__(self, path: Path | str, clock: Clock = WALL) -> None:
+        self.path, self.clock = Path(path), clock
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._fd: int | None = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND, 0o644)
         self.records = 0
@@ -30,7 +31,7 @@ class TlogWriter:
     def write(self, packet: bytes, wall_time: float | None = None) -> None:
         if self._fd is None:
             return
-        stamp = int((time.time() if wall_time is None else wall_time) * 1e6)
+        stamp = int((self.clock.unix() if wall_time is None else wall_time) * 1e6)
         record = _STAMP.pack(stamp) + packet
         try:
             written = os.write(self._fd, record)

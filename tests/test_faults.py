@@ -7,13 +7,13 @@ from __future__ import annotations
 
 import json
 import signal
-import time
 
 import numpy as np
 import pytest
 
 from autopilot.config import ControllerSettings
 from autopilot.study import SCENARIOS, run_in_process
+from link.clock import SimClock
 from link.faults import FaultError, FaultSpec, FaultyTransport
 from tests.harness import wait_until
 from tests.procs import LineWatcher, one_line_error, run
@@ -62,25 +62,31 @@ def test_loss_and_duplication_rates_are_seeded_and_reproducible():
 
 def test_reordering_swaps_neighbours():
     sink = Sink()
-    f = FaultyTransport(sink, FaultSpec(reorder=1.0), "x")
+    clock = SimClock()
+    f = FaultyTransport(sink, FaultSpec(reorder=1.0), "x", clock)
     for d in datagrams(4):
         f.write(d)
     assert sink.got == [datagrams(4)[i] for i in (1, 0, 3, 2)]
     f.write(b"last")
-    assert f.next_due() is not None and sink.got[-1] == datagrams(4)[2]  # held, for at most 50 ms
-    f.pump(time.monotonic() + 1.0)
+    assert f.next_due() == 0.05 and sink.got[-1] == datagrams(4)[2]  # held, for at most 50 ms
+    clock.advance(0.0499)
+    f.pump()
+    assert sink.got[-1] == datagrams(4)[2]
+    clock.advance(0.0001)
+    f.pump()
     assert sink.got[-1] == b"last"
 
 
 def test_delay_and_jitter_bound_each_release():
     sink = Sink()
-    f = FaultyTransport(sink, FaultSpec(delay=0.5, jitter=0.1, seed=3), "x")
-    t0 = time.monotonic()
+    clock = SimClock(start=100.0)
+    f = FaultyTransport(sink, FaultSpec(delay=0.5, jitter=0.1, seed=3), "x", clock)
+    t0 = clock.now()
     for d in datagrams(200):
         f.write(d)
     assert sink.got == []
     due = sorted(t for t, _, _ in f._queue)
-    assert t0 + 0.5 <= due[0] and due[-1] <= time.monotonic() + 0.6
+    assert t0 + 0.5 <= due[0] and due[-1] <= t0 + 0.6  # the clock did not move: exact
     f.pump(t0 + 0.55)
     early = len(sink.got)
     assert 0 < early < 200  # jitter spreads the releases over [0.5, 0.6] s

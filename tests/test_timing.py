@@ -368,3 +368,35 @@ def test_autopilot_ignores_a_disarmed_heartbeat_that_predates_its_arm():
     assert (5e-4, False) in veh.beats  # it did arrive, 0.5 ms after the ACK: within HEARTBEAT_GRACE_S
     assert loop.rearms == 0 and veh.arms == [0.0]
     assert loop.core.steps == 2000
+
+
+# --- the clock reaches the link's own timing: faults, tlog stamps, signing -------------------
+def test_link_stamps_and_signing_follow_the_injected_clock(tmp_path):
+    """Endpoint(clock=...) hands its clock to the fault injector, the tlog and the signer."""
+    from link.codec import PymavlinkCodec
+    from link.endpoint import Endpoint
+    from link.faults import FaultSpec
+    from link.signing import NEW_STREAM_WINDOW, SigningConfig, now_timestamp
+    from tests.procs import free_port
+    from tests.recordings import tlog_messages
+
+    clock = SimClock(start=5.0)
+    key = bytes(range(32))
+    port = free_port()
+    with Endpoint(f"udpout:127.0.0.1:{port}", 1, 191, tlog=tmp_path / "t.tlog", signing=SigningConfig(key),
+                  faults=FaultSpec(delay=0.2), clock=clock) as ep:
+        ep.send(m.Heartbeat(m.MAV_TYPE_ONBOARD_CONTROLLER, m.MAV_AUTOPILOT_INVALID))
+        assert ep.faulty.next_due() == pytest.approx(5.2, abs=1e-12)  # held 0.2 s of this clock
+        (msg,) = tlog_messages(tmp_path / "t.tlog")
+        assert msg._timestamp == pytest.approx(clock.unix(), abs=1e-6)  # the record's stamp: unix()
+        stamp = int.from_bytes(bytes(msg.get_msgbuf())[-12:-6], "little")
+        assert stamp == now_timestamp(clock.unix())  # the signing timestamp: the same clock
+    # A receiver on this clock takes a new stream up to a minute old (1 ms short of it here),
+    # and refuses it 1 ms past the minute.
+    window_s = NEW_STREAM_WINDOW / 100_000
+    clock.advance(window_s - 1e-3)
+    rx = PymavlinkCodec(1, 1, SigningConfig(key), clock)
+    assert len(rx.decode(bytes(msg.get_msgbuf()), True)) == 1
+    clock.advance(2e-3)
+    rx2 = PymavlinkCodec(1, 1, SigningConfig(key), clock)
+    assert rx2.decode(bytes(msg.get_msgbuf()), True) == [] and rx2.stats.replay == 1
