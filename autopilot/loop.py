@@ -223,16 +223,19 @@ class ControlLoop:
             alpha_s = alpha_b = 0.0
         self._last_command = self.act.command(state.stamp_us, alpha_s, alpha_b)
         self.link.send(self._last_command)
-        refused = sum(v for k, v in self.refused.items() if "/" not in k)
         self.recorder.step(meas, state.north, (alpha_s, alpha_b), self.core.last,
-                           self.core.controller.terms(), arrived, self.clock.now(),
-                           {"link/lost": float(self.link.codec.stats.lost), "link/refused": float(refused)})
+                           self.core.controller.terms(), arrived, self.clock.now(), self._link_figures)
+
+    def _link_figures(self) -> dict[str, float]:
+        """For the recording's once-a-second link health (asked only then)."""
+        refused = sum(v for k, v in self.refused.items() if "/" not in k)
+        return {"link/lost": float(self.link.codec.stats.lost), "link/refused": float(refused)}
 
     # --- the wall clock ------------------------------------------------------------------
     def _check_silence(self, now: float) -> None:
         sup = self.supervisor
         holding = sup.holding
-        if not sup.silence(now, f"run time {self.t:.3f} s"):
+        if not sup.silence(now, self.t):
             return
         if not holding:
             log.warning("no telemetry for %.3f s: rudders neutral until it returns", sup.hold_latencies[-1])

@@ -8,6 +8,7 @@ from __future__ import annotations
 import logging
 import math
 from array import array
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from autopilot.controllers.base import Measurement
@@ -35,7 +36,8 @@ class Recorder:
         self._next_progress = progress or 0.0
 
     def step(self, meas: Measurement, north: float, alpha: tuple[float, float], row: tuple[float, ...],
-             terms: dict[str, float], arrived: float, now: float, link_figures: dict[str, float]) -> None:
+             terms: dict[str, float], arrived: float, now: float,
+             link_figures: Callable[[], dict[str, float]]) -> None:
         """One controlled step: alpha as sent (rad), `row` the core's trace row, arrived/now wall s."""
         h = self.health
         h.compute_s += now - arrived
@@ -61,14 +63,14 @@ class Recorder:
             log.info("run time %.3f s", t)
             self._next_progress = (math.floor(t / every) + 1) * every
 
-    def _health_window(self, now: float, t: float, link_figures: dict[str, float]) -> None:
+    def _health_window(self, now: float, t: float, link_figures: Callable[[], dict[str, float]]) -> None:
         h = self.health
         h.window_steps += 1
         if now - h.window_start >= 1.0:
             rate = h.window_steps / (now - h.window_start) if h.window_start else 0.0
             recent = h.step_intervals[-h.window_steps:] or [0.0]
             self.tel.scalars(t, {"link/rate_hz": rate, "link/step_latency_ms": 1e3 * max(recent),
-                                 **link_figures})
+                                 **link_figures()})
             h.window_start, h.window_steps = now, 0
 
     def event(self, t: float, text: str, level: str = "INFO") -> None:

@@ -61,11 +61,12 @@ class Supervisor:
             return True
         return False
 
-    def silence(self, now: float, where: str) -> bool:
+    def silence(self, now: float, t_run: float) -> bool:
         """True when a neutral command is due now; PeerLostError after the telemetry timeout."""
         silent = now - self.heard
         if silent > self.telemetry_timeout:
-            raise PeerLostError(f"no telemetry from the vehicle for {self.telemetry_timeout:g} s ({where})")
+            raise PeerLostError(f"no telemetry from the vehicle for {self.telemetry_timeout:g} s "
+                                f"(run time {t_run:.3f} s)")
         if silent <= self.hold_timeout:
             return False
         if not self.holding:

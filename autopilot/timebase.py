@@ -32,15 +32,11 @@ class TimeBase:
         self.vehicle_start_s: float | None = None  # vehicle time of run time 0, for the summary
         self._intervals: deque[int] = deque(maxlen=PERIOD_WINDOW)  # us
         self._period_us: int | None = None
+        self.period = nominal_period  # s: the measured period (nominal until MIN_INTERVALS seen)
 
     @property
     def started(self) -> bool:
         return self.anchor_us is not None
-
-    @property
-    def period(self) -> float:
-        """s: the measured control period (the nominal one until MIN_INTERVALS were seen)."""
-        return self._period_us / 1e6 if self._period_us is not None else self.nominal_period
 
     def run_time(self, stamp_us: int) -> float:
         """Model s since this run's first controlled state, of a state stamped `stamp_us`."""
@@ -57,9 +53,15 @@ class TimeBase:
         gap = self._period_us is not None and interval > GAP_PERIODS * self._period_us
         self.last_us = stamp_us
         if interval > 0:
-            self._intervals.append(interval)
-            if len(self._intervals) >= MIN_INTERVALS:
-                self._period_us = median_low(self._intervals)
+            window = self._intervals
+            full = len(window) == PERIOD_WINDOW
+            # The steady case (a full window, one interval out and an equal one in, both the
+            # median) leaves the window's contents as they were: no sort on the per-step path.
+            same = full and interval == window[0] == self._period_us
+            window.append(interval)
+            if not same and len(window) >= MIN_INTERVALS:
+                self._period_us = median_low(window)
+                self.period = self._period_us / 1e6
         return gap
 
     def restart(self, stamp_us: int) -> None:

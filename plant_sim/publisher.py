@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import math
 from array import array
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -108,8 +109,10 @@ class Publisher:
         self.link.send(m.ActuatorOutputs(t, controls))
 
     def housekeeping(self, now: float, *, armed: bool, failsafe: bool,
-                     counts: tuple[int, tuple[int, int, int, int]], drop_percent: float) -> bool:
-        """The 1 Hz messages (wall time `now`); True when a heartbeat went out."""
+                     figures: Callable[[], tuple[int, tuple[int, int, int, int], float]]) -> bool:
+        """The 1 Hz messages (wall time `now`); True when a heartbeat went out. `figures` gives
+        SYS_STATUS's (errors_comm, errors_count, drop %), asked only when one is due: this runs
+        at every poll."""
         beat = self.heartbeat.due(now)
         if beat:
             base = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (m.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
@@ -117,7 +120,7 @@ class Publisher:
                 m.MAV_STATE_ACTIVE if armed else m.MAV_STATE_STANDBY)
             self.link.send(m.Heartbeat(m.MAV_TYPE_SUBMARINE, m.MAV_AUTOPILOT_GENERIC, base, 0, status))
         if self.sys_status.due(now):
-            comm, errors = counts
+            comm, errors, drop_percent = figures()
             self.link.send(m.SysStatus(errors_comm=comm, drop_rate_comm_percent=drop_percent,
                                        errors_count=errors))
         return beat

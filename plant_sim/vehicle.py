@@ -218,17 +218,18 @@ class Vehicle:
         if self.report.due(now):
             self.gate.collect_link_refusals(now)
         beat = self.publisher.housekeeping(now, armed=self.armed, failsafe=self.failsafe,
-                                           counts=self.gate.sys_status_counts(len(self.failsafe_latencies)),
-                                           drop_percent=self._drop_percent())
+                                           figures=self._status)
         if beat and self.cfg.mode == "lockstep" and not self.armed:
             # Waiting: the state once a second, so a controller sees where (and when) we are;
             # a restarted vehicle shows its boot time going backwards this way.
             self.publisher.odometry(self.plant.state())
 
-    def _drop_percent(self) -> float:
+    def _status(self) -> tuple[int, tuple[int, int, int, int], float]:
+        """SYS_STATUS's figures: refusals by slot, and the percentage of frames lost."""
         s = self.link.codec.stats
         total = s.decoded + s.lost
-        return 100.0 * s.lost / total if total else 0.0
+        comm, counts = self.gate.sys_status_counts(len(self.failsafe_latencies))
+        return comm, counts, 100.0 * s.lost / total if total else 0.0
 
     def _done(self) -> bool:
         if self.cfg.until_disarmed and self.was_armed and not self.armed:
