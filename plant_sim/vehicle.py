@@ -279,10 +279,17 @@ class Vehicle:
                 return
 
     def _linger(self) -> None:
-        """After the last step: give the controller a moment to disarm, then stop."""
-        deadline = self.clock.now() + min(self.cfg.lockstep_timeout, LINGER_S)
-        while self.armed and self.clock.now() < deadline:
-            self._pump(0.05)
+        """After the last step: give the controller a moment to disarm, then stop. In lockstep
+        the last state is said again every `lockstep_resend`, as any awaited state is: if it was
+        lost, the controller would wait for it (and never reach its end) instead of disarming."""
+        start = self.clock.now()
+        deadline = start + min(self.cfg.lockstep_timeout, LINGER_S)
+        resend = start + self.cfg.lockstep_resend if self.cfg.mode == "lockstep" else math.inf
+        while self.armed and (now := self.clock.now()) < deadline:
+            if now >= resend:
+                self.publisher.odometry(self.plant.state())
+                resend = now + self.cfg.lockstep_resend
+            self._pump(min(0.05, max(resend - now, 0.0)))
 
     def run_realtime(self) -> None:
         period = self.plant.params.dt / self.cfg.speed  # wall s a step

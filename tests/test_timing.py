@@ -54,10 +54,13 @@ class ScriptedController:
     """The controller (1/191) a vehicle under test talks to: arms it at once, then answers each
     ODOMETRY with a heartbeat and CONTROLS stamped with the state's time_usec, except while
     silent (clock time in [silent_from, silent_until)), for stamps at or after `quit_at_us`,
-    and the first time it sees a stamp in `drop_once`."""
+    and the first time it sees a stamp in `drop_once`. A state stamped `disarm_at_us` is answered
+    with a disarm, as the autopilot ends its run."""
 
     def __init__(self, clock: SimClock, *, silent_from: float = math.inf, silent_until: float = math.inf,
-                 quit_at_us: float = math.inf, drop_once: tuple[int, ...] = ()) -> None:
+                 quit_at_us: float = math.inf, drop_once: tuple[int, ...] = (),
+                 disarm_at_us: int | None = None) -> None:
+        self.disarm_at_us = disarm_at_us
         self.link = SimEndpoint(clock, (1, 1), (1, 191), on_send=self.on_send)
         self.silent_from, self.silent_until, self.quit_at_us = silent_from, silent_until, quit_at_us
         self.drop_once = set(drop_once)
@@ -74,7 +77,10 @@ class ScriptedController:
             self.drop_once.discard(stamp)
             return
         self.link.deliver(CONTROLLER_BEAT)
-        self.link.deliver(m.ActuatorTarget(stamp * 1e-6, CONTROLS, 1, 1, stamp))
+        if stamp == self.disarm_at_us:
+            self.link.deliver(m.CommandLong(ARM, (0.0, 0, 0, 0, 0, 0, 0), 1, 1))
+        else:
+            self.link.deliver(m.ActuatorTarget(stamp * 1e-6, CONTROLS, 1, 1, stamp))
         self.answered.append((now, stamp))
 
 
@@ -184,9 +190,22 @@ def test_vehicle_lockstep_says_the_state_again_after_lockstep_resend():
     odo = ctl.link.sent_of(m.Odometry)
     said = [t for t, o in odo if stamp_of(o) == dropped]
     assert said == [0.0, 0.25]  # once, then exactly lockstep_resend later (clock stood still until then)
-    stamps = [stamp_of(o) for _, o in odo]
+    stamps = [stamp_of(o) for _, o in odo if stamp_of(o) != 300_000]  # the last state: see below
     assert len(stamps) == len(set(stamps)) + 1  # no other state said twice
     assert v.plant.k == 300 and v.accepted_targets == 300
+    # This controller never disarms: the last state is said every 0.25 s through the 2 s linger.
+    last = [t for t, o in odo if stamp_of(o) == 300_000]
+    assert last == [0.25 * j for j in range(1, 9)]  # first said at 0.25; the linger ends at 2.25
+
+
+def test_vehicle_lockstep_says_its_last_state_again_until_the_controller_disarms():
+    """The last state lost on the way: said again after lockstep_resend, then the disarm ends it."""
+    clock = SimClock()
+    ctl = ScriptedController(clock, drop_once=(300_000,), disarm_at_us=300_000)
+    v = vehicle(clock, ctl.link, duration=0.3, lockstep_resend=0.25)
+    v.run()
+    said = [t for t, o in ctl.link.sent_of(m.Odometry) if stamp_of(o) == 300_000]
+    assert said == [0.0, 0.25] and not v.armed and clock.now() == 0.25  # ended by the disarm
 
 
 def test_vehicle_lockstep_timeout_raises_after_exactly_lockstep_timeout():
