@@ -33,8 +33,8 @@ class SimEndpoint:
     def __init__(self, clock: SimClock, ids: tuple[int, int], peer_ids: tuple[int, int],
                  on_send: OnSend | None = None) -> None:
         self.clock = clock
-        self.codec = PymavlinkCodec(*ids)
-        self.peer = PymavlinkCodec(*peer_ids)
+        self.codec = PymavlinkCodec(*ids, clock=clock)
+        self.peer = PymavlinkCodec(*peer_ids, clock=clock)
         self.on_send = on_send
         self.sent: list[tuple[float, Message]] = []  # (clock time, message as the peer decoded it)
         self._inbox: list[tuple[float, int, bytes]] = []
