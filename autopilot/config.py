@@ -1,17 +1,28 @@
-"""Controller selection by name, with every gain settable by flag or by a JSON config file."""
+"""The autopilot's configuration, declared once (link.options): the controller, the run, the
+loop, the vehicle's rudders and the link's faults; and what is built from it.
+
+Every flag of auv-autopilot, every key of its config file and every line of its --help comes
+from these declarations; a launcher (autopilot.launch) passes them through by the same ones.
+"""
 
 from __future__ import annotations
 
-import dataclasses
-import json
+import enum
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
-from autopilot.controllers.adaptive import AdaptiveComputedTorque, FilterForm
+from autopilot.controllers.adaptive import (
+    PAPER_GAMMA,
+    PAPER_LAMBDA1,
+    PAPER_LAMBDA2,
+    PAPER_PHI,
+    AdaptiveComputedTorque,
+    FilterForm,
+)
 from autopilot.controllers.base import Controller
-from autopilot.controllers.feedback_linearization import FeedbackLinearization
+from autopilot.controllers.feedback_linearization import PAPER_LAMBDA, FeedbackLinearization
 from autopilot.controllers.fuzzy import (
     DEFAULT_SETS_PSI,
     DEFAULT_SETS_Y,
@@ -20,98 +31,150 @@ from autopilot.controllers.fuzzy import (
     FuzzyAdaptiveComputedTorque,
     FuzzyGain,
 )
+from autopilot.core import Actuation, AutopilotCore
+from autopilot.estimation import AccelerationEstimator
+from autopilot.loop import LoopConfig
+from autopilot.reference import REFERENCES, ReferenceName
 from link.coefficients import PAPER, Coefficients
-
-CONTROLLERS = ("feedback_linearization", "adaptive", "fuzzy_adaptive")
-ALIASES = {"fl": "feedback_linearization", "fuzzy": "fuzzy_adaptive"}
-RULE_BASES = {"paper": PAPER_RULES, "magnitude": MAGNITUDE_RULES}
-FILTER_FORMS = {"e+phi*edot": FilterForm.E_PLUS_PHI_EDOT, "edot+phi*e": FilterForm.EDOT_PLUS_PHI_E}
-PAPER_GAINS = {"feedback_linearization": (5.0, 5.0), "adaptive": (10.0, 15.0)}  # sections IV-B, IV-C
+from link.description import RUDDERS, Rudders
+from link.faults import FAULTS, FaultSpec, faults_from
+from link.options import OptionError, Options, Section, Table, build, opt
 
 
-class ConfigError(ValueError):
+class ConfigError(OptionError):
     """A controller configuration that names an unknown key or value."""
+
+
+class ControllerKind(enum.StrEnum):
+    FEEDBACK_LINEARIZATION = "feedback_linearization"  # section III-A, eqs (17)-(24)
+    ADAPTIVE = "adaptive"  # adaptive computed torque, eqs (25)-(45)
+    FUZZY_ADAPTIVE = "fuzzy_adaptive"  # eq (46): gamma per channel from a fuzzy system
+
+    @classmethod
+    def _missing_(cls, value: object) -> ControllerKind | None:
+        return {"fl": cls.FEEDBACK_LINEARIZATION, "fuzzy": cls.FUZZY_ADAPTIVE}.get(str(value))
+
+
+class RuleBase(enum.StrEnum):
+    PAPER = "paper"  # signed error (eq 46 as printed)
+    MAGNITUDE = "magnitude"  # |error|
+
+
+class FilterFormName(enum.StrEnum):
+    E_PLUS_PHI_EDOT = "e+phi*edot"
+    EDOT_PLUS_PHI_E = "edot+phi*e"
+
+
+RULES = {RuleBase.PAPER: PAPER_RULES, RuleBase.MAGNITUDE: MAGNITUDE_RULES}
+FILTER_FORMS = {FilterFormName.E_PLUS_PHI_EDOT: FilterForm.E_PLUS_PHI_EDOT,
+                FilterFormName.EDOT_PLUS_PHI_E: FilterForm.EDOT_PLUS_PHI_E}
 
 
 @dataclass(frozen=True, slots=True)
 class ControllerSettings:
-    """Defaults are the paper's: lambda = 5 for feedback linearization (IV-B); phi = 100,
-    gamma_i = 0.002, lambda1 = 10, lambda2 = 15 for the adaptive laws (eqs 47-50)."""
+    """Defaults are the paper's (each law holds its own: PAPER_LAMBDA, PAPER_LAMBDA1, ...)."""
 
-    controller: str = "feedback_linearization"
-    lambda1: float | None = None  # 1/s; None: the paper's for the controller
-    lambda2: float | None = None  # 1/s
-    phi: float = 100.0  # s (Y = e + phi e') or 1/s (Y = e' + phi e)
-    gamma: float = 0.002  # diag Gamma of eq (44)
-    filter_form: str = "e+phi*edot"
-    rule_base: str = "paper"  # fuzzy_adaptive: "paper" (signed error) or "magnitude"
-    nominal_scale: float = 1.0  # the controller's model: the paper's hydrodynamic terms times this
-    accel_tau: float = 0.0  # s, low-pass of the acceleration estimate (0: plain backward difference)
-    freeze_when_saturated: bool = True
+    controller: ControllerKind = opt(ControllerKind.FEEDBACK_LINEARIZATION, "the law (fl, fuzzy: aliases)")
+    lambda1: float | None = opt(None, f"sway error pole (eq 21); none: FL {PAPER_LAMBDA:g}, adaptive "
+                                      f"{PAPER_LAMBDA1:g}", "1/s")
+    lambda2: float | None = opt(None, f"yaw error pole (eq 22); none: FL lambda1, adaptive {PAPER_LAMBDA2:g}",
+                                "1/s")
+    phi: float = opt(PAPER_PHI, "filtered error Y = e + phi e' (eq 35)", "s")
+    gamma: float = opt(PAPER_GAMMA, "adaptation gain gamma_i, diag Gamma of eq (44)", "-")
+    filter_form: FilterFormName = opt(FilterFormName.E_PLUS_PHI_EDOT, "Y = e + phi e' or e' + phi e")
+    rule_base: RuleBase = opt(RuleBase.PAPER, "fuzzy gain rules (eq 46)")
+    nominal_scale: float = opt(1.0, "the controller's model: the paper's hydrodynamic terms times this", "-")
+    accel_tau: float = opt(0.0, "low-pass of the acceleration estimate (0: backward difference)", "s")
+    freeze_when_saturated: bool = opt(True, "hold adaptation while a command is scaled to the range")
 
     def __post_init__(self) -> None:
-        name = ALIASES.get(self.controller, self.controller)
-        if name not in CONTROLLERS:
-            raise ConfigError(f"unknown controller {self.controller!r}; choose from {', '.join(CONTROLLERS)}")
-        object.__setattr__(self, "controller", name)
-        if self.rule_base not in RULE_BASES:
-            raise ConfigError(f"unknown rule base {self.rule_base!r}; choose from {', '.join(RULE_BASES)}")
-        if self.filter_form not in FILTER_FORMS:
-            forms = ", ".join(FILTER_FORMS)
-            raise ConfigError(f"unknown filter form {self.filter_form!r}; choose from {forms}")
+        for name, kind in (("controller", ControllerKind), ("rule_base", RuleBase),
+                           ("filter_form", FilterFormName)):
+            value = getattr(self, name)
+            try:
+                object.__setattr__(self, name, kind(value))
+            except ValueError:
+                choices = ", ".join(k.value for k in kind)
+                what = name.replace("_", " ")
+                raise ConfigError(f"unknown {what} {value!r}; choose from {choices}") from None
         if not (math.isfinite(self.nominal_scale) and self.nominal_scale > 0):
             raise ConfigError(f"nominal_scale must be positive, got {self.nominal_scale}")
 
     @property
     def gains(self) -> tuple[float, float]:
-        base = PAPER_GAINS["feedback_linearization" if self.controller == "feedback_linearization"
-                           else "adaptive"]
-        l1 = base[0] if self.lambda1 is None else self.lambda1
-        l2 = (l1 if self.controller == "feedback_linearization" else base[1]) if self.lambda2 is None \
-            else self.lambda2
-        return l1, l2
+        """(lambda1, lambda2), 1/s: the ones given, else the paper's for the law."""
+        if self.controller is ControllerKind.FEEDBACK_LINEARIZATION:
+            l1 = PAPER_LAMBDA if self.lambda1 is None else self.lambda1
+            return l1, l1 if self.lambda2 is None else self.lambda2
+        return (PAPER_LAMBDA1 if self.lambda1 is None else self.lambda1,
+                PAPER_LAMBDA2 if self.lambda2 is None else self.lambda2)
 
     def nominal(self) -> Coefficients:
         return PAPER if self.nominal_scale == 1.0 else PAPER.scaled(self.nominal_scale)
 
     @property
     def needs_accelerations(self) -> bool:
-        return self.controller != "feedback_linearization"
+        return self.controller is not ControllerKind.FEEDBACK_LINEARIZATION
+
+
+@dataclass(frozen=True, slots=True)
+class RunConfig:
+    reference: ReferenceName = opt(ReferenceName.PAPER, "the desired trajectory")
+    dt: float = opt(1e-3, "nominal control period (lockstep, and the first step)", "model s")
+    transient: float = opt(2.0, "run time excluded from the steady metrics", "model s")
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "reference", ReferenceName(self.reference))
+        if not (math.isfinite(self.dt) and self.dt > 0):
+            raise OptionError(f"--dt must be positive, got {self.dt}")
+        if not (math.isfinite(self.transient) and self.transient >= 0):
+            raise OptionError(f"--transient must be >= 0, got {self.transient}")
+
+
+CONTROL = Section("control", ControllerSettings)
+RUN = Section("run", RunConfig)
+LOOP = Section("loop", LoopConfig)
+OPTIONS = Options(CONTROL, RUN, LOOP, RUDDERS, FAULTS)
+
+
+@dataclass(frozen=True, slots=True)
+class Settings:
+    """Everything the autopilot process is configured with, built from its tables."""
+
+    control: ControllerSettings
+    run: RunConfig
+    loop: LoopConfig
+    rudders: Rudders
+    faults: FaultSpec | None
 
     @classmethod
-    def from_file(cls, path: Path, **overrides: Any) -> ControllerSettings:
-        try:
-            data = json.loads(Path(path).read_text())
-        except (OSError, json.JSONDecodeError) as e:
-            raise ConfigError(f"cannot read controller config {path}: {e}") from None
-        if not isinstance(data, dict):
-            raise ConfigError(f"controller config {path} must hold a JSON object")
-        return cls.from_mapping({**data, **overrides}, source=str(path))
+    def from_tables(cls, tables: Mapping[str, Table]) -> Settings:
+        return cls(build(ControllerSettings, tables.get("control"), "control"),
+                   build(RunConfig, tables.get("run"), "run"), build(LoopConfig, tables.get("loop"), "loop"),
+                   build(Rudders, tables.get("rudders"), "rudders"), faults_from(tables.get("faults")))
 
-    @classmethod
-    def from_mapping(cls, data: dict[str, Any], source: str = "config") -> ControllerSettings:
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            names = ", ".join(unknown)
-            raise ConfigError(f"unknown key(s) {names} in {source}; known: {', '.join(sorted(known))}")
-        try:
-            return cls(**data)
-        except TypeError as e:
-            raise ConfigError(f"bad value in {source}: {e}") from None
+    def actuation(self) -> Actuation:
+        return Actuation(full_scale=self.rudders.full_scale)
+
+    def core(self) -> AutopilotCore:
+        """Reference, controller, estimator; commands saturate at the wire's full scale."""
+        s, limit = self.control, self.rudders.full_scale
+        estimator = AccelerationEstimator(s.accel_tau) if s.needs_accelerations else None
+        return AutopilotCore(build_controller(s, rudder_limit=limit), REFERENCES[self.run.reference],
+                             self.run.dt, estimator, rudder_limit=limit)
 
 
 def build_controller(s: ControllerSettings, rudder_limit: float | None = None) -> Controller:
     """The controller named by s; rudder_limit (rad) is where the wire saturates the command."""
     l1, l2 = s.gains
-    if s.controller == "feedback_linearization":
+    if s.controller is ControllerKind.FEEDBACK_LINEARIZATION:
         return FeedbackLinearization(s.nominal(), lambda1=l1, lambda2=l2)
     kwargs: dict[str, Any] = dict(lambda1=l1, lambda2=l2, phi=s.phi, gamma=s.gamma,
                                   form=FILTER_FORMS[s.filter_form], rudder_limit=rudder_limit,
                                   freeze_when_saturated=s.freeze_when_saturated,
                                   hold_without_acceleration=True)  # the first sample has no derivative
-    if s.controller == "adaptive":
+    if s.controller is ControllerKind.ADAPTIVE:
         return AdaptiveComputedTorque(s.nominal(), **kwargs)
-    rules = RULE_BASES[s.rule_base]
+    rules = RULES[s.rule_base]
     return FuzzyAdaptiveComputedTorque(s.nominal(), gain_y=FuzzyGain(DEFAULT_SETS_Y, rules=rules),
                                        gain_psi=FuzzyGain(DEFAULT_SETS_PSI, rules=rules), **kwargs)

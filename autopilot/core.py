@@ -16,6 +16,7 @@ from autopilot.controllers.base import Controller, Measurement, saturate
 from autopilot.estimation import AccelerationEstimator
 from autopilot.reference import Reference
 from link import messages as m
+from link import signals as sig
 
 
 def measurement_from_odometry(od: m.Odometry, t: float | None = None) -> Measurement:
@@ -35,7 +36,9 @@ def measurement_from_ned(att: m.Attitude, pos: m.LocalPositionNed, t: float | No
     return Measurement(t=pos.time_s if t is None else t, y=pos.y, psi=psi, v=v, r=att.yawspeed, ydot=pos.vy)
 
 
-TRACE_FIELDS = ("t", "y", "psi", "y_d", "psi_d", "e_y", "e_psi", "alpha_s", "alpha_b")
+# The trace's columns, names of link.signals: alpha_s_cmd, alpha_b_cmd are the commanded rudders.
+TRACE_FIELDS = (sig.T, sig.Y, sig.PSI, sig.Y_D, sig.PSI_D, sig.E_Y, sig.E_PSI,
+                sig.ALPHA_S_CMD, sig.ALPHA_B_CMD)
 
 
 @dataclass(frozen=True, slots=True)
@@ -48,8 +51,9 @@ class Actuation:
 
     def command(self, stamp_us: int, alpha_s: float, alpha_b: float) -> m.ActuatorTarget:
         fs = self.full_scale
-        return m.ActuatorTarget(stamp_us * 1e-6, (alpha_s / fs, alpha_b / fs), self.target_system,
-                                self.target_component, stamp_us)
+        controls = (m.to_normalized(alpha_s, fs), m.to_normalized(alpha_b, fs))
+        return m.ActuatorTarget(stamp_us * 1e-6, controls, self.target_system, self.target_component,
+                                stamp_us)
 
 
 class AutopilotCore:

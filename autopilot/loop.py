@@ -33,9 +33,11 @@ from autopilot.telemetry import Telemetry
 from autopilot.timebase import TimeBase
 from link import messages as m
 from link import sanity
+from link import signals as sig
 from link.cli import ControlLostError, PeerLostError
 from link.clock import WALL, Clock
 from link.endpoint import Endpoint
+from link.options import opt
 from link.watch import Periodic
 
 log = logging.getLogger(__name__)
@@ -46,16 +48,20 @@ ARM_RETRY_S = 0.5  # wall s between arm commands until acknowledged
 
 @dataclass(frozen=True, slots=True)
 class LoopConfig:
-    duration: float = 20.0  # run time, model s
-    wait_timeout: float = 30.0  # wall s for the vehicle's first heartbeat
-    telemetry_timeout: float = 5.0  # wall s of telemetry silence that ends the run
-    hold_timeout: float = 0.3  # wall s of telemetry silence before neutral commands
-    ack_timeout: float = 3.0  # wall s for COMMAND_ACK, over retries
-    map_every: int = 20  # steps between path points in the recording
-    progress: float | None = None  # run time s between progress lines on stderr
-    rearm: bool = False  # re-arm once a vehicle disarmed by someone else (else the run ends, exit 3)
+    duration: float = opt(20.0, "run time to control (counted from the first state controlled)", "model s")
+    wait_timeout: float = opt(30.0, "wait for the vehicle's first heartbeat", "wall s")
+    telemetry_timeout: float = opt(5.0, "telemetry silence that ends the run", "wall s")
+    hold_timeout: float = opt(0.3, "telemetry silence before neutral commands", "wall s")
+    ack_timeout: float = opt(3.0, "wait for COMMAND_ACK, over retries", "wall s")
+    map_every: int = opt(20, "steps between path points in the recording")
+    progress: float | None = opt(None, "log the run time every this many s", "model s")
+    rearm: bool = opt(False, "re-arm once a vehicle that someone else disarmed (else the run ends, exit 3)")
 
     def __post_init__(self) -> None:
+        for name in ("duration", "wait_timeout", "telemetry_timeout", "ack_timeout"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"--{name.replace('_', '-')} must be positive, got {value}")
         if not (math.isfinite(self.hold_timeout) and 0 < self.hold_timeout < self.telemetry_timeout):
             raise ValueError(f"--hold-timeout must be positive and below --telemetry-timeout "
                              f"({self.telemetry_timeout:g} s), got {self.hold_timeout}")
@@ -192,10 +198,10 @@ class ControlLoop:
     def _on_outputs(self, msg: m.ActuatorOutputs) -> None:
         if self.timebase.started and len(msg.outputs) > m.RUDDER_BOW and \
                 sanity.finite(msg.time_s, *msg.outputs[:2]):
-            fs = self.act.full_scale
+            fs = self.act.full_scale  # the actual rudders, as the vehicle reports them (link.signals)
             self.recorder.scalars(self.timebase.run_time(round(msg.time_s * 1e6)),
-                                  {"rudder/stern/actual": msg.outputs[m.RUDDER_STERN] * fs,
-                                   "rudder/bow/actual": msg.outputs[m.RUDDER_BOW] * fs})
+                                  {sig.ALPHA_S: m.from_normalized(msg.outputs[m.RUDDER_STERN], fs),
+                                   sig.ALPHA_B: m.from_normalized(msg.outputs[m.RUDDER_BOW], fs)})
 
     def _on_sys_status(self, msg: m.SysStatus) -> None:
         counts = dict(zip(VEHICLE_COUNTERS, (msg.errors_comm, *msg.errors_count), strict=True))

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 from autopilot.controllers.base import Measurement
 from autopilot.telemetry import Telemetry
+from link import signals as sig
 
 log = logging.getLogger(__name__)
 
@@ -45,9 +46,9 @@ class Recorder:
         if self._last_arrival is not None:
             h.step_intervals.append(arrived - self._last_arrival)
         self._last_arrival = arrived
-        values = {"state/y": meas.y, "state/psi": meas.psi, "reference/y": row[3], "reference/psi": row[4],
-                  "error/y": row[5], "error/psi": row[6],
-                  "rudder/stern/commanded": alpha[0], "rudder/bow/commanded": alpha[1]}
+        # Entity paths are the names of link.signals (the trace row is core.TRACE_FIELDS).
+        values = {sig.Y: meas.y, sig.PSI: meas.psi, sig.Y_D: row[3], sig.PSI_D: row[4],
+                  sig.E_Y: row[5], sig.E_PSI: row[6], sig.ALPHA_S_CMD: alpha[0], sig.ALPHA_B_CMD: alpha[1]}
         values.update(terms)
         self.tel.scalars(meas.t, values)
         if h.steps % self.map_every == 1:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass
 from typing import Protocol
@@ -99,3 +100,12 @@ PAPER_REFERENCE = SineReference()
 
 FLYABLE_REFERENCE = AlignedSineReference(a_y=1.0, w_y=0.3)
 """A reference within the authority of +/-0.4 rad rudders (used by the realistic scenario)."""
+
+
+class ReferenceName(enum.StrEnum):
+    PAPER = "paper"  # y_d = 2 sin 2t, psi_d = sin 2t (section IV)
+    FLYABLE = "flyable"  # what rudders limited to +/-0.4 rad can follow
+
+
+REFERENCES: dict[ReferenceName, Reference] = {ReferenceName.PAPER: PAPER_REFERENCE,
+                                              ReferenceName.FLYABLE: FLYABLE_REFERENCE}

@@ -1,38 +1,34 @@
-"""Run summary: tracking error after a transient window, rudder peaks, link statistics."""
+"""Run summary: tracking errors and commanded rudders over the run and after a transient, link statistics.
+
+Keys are the names of link.signals: summary["e_y"] = {"all": {...}, "steady": {...}}, each with
+rms, iae, itae, peak (autopilot.metrics), for e_y, e_psi, alpha_s_cmd and alpha_b_cmd.
+"""
 
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from autopilot import metrics
+from link import signals as sig
 
-def _rms(x: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(x * x))) if x.size else math.nan
-
-
-def _peak(x: np.ndarray) -> float:
-    return float(np.max(np.abs(x))) if x.size else math.nan
+SIGNALS = (sig.E_Y, sig.E_PSI, sig.ALPHA_S_CMD, sig.ALPHA_B_CMD)
 
 
 def tracking_summary(trace: dict[str, np.ndarray], transient: float) -> dict[str, Any]:
-    """RMS and peak of e_y (m) and e_psi (rad) for t >= transient; rudder peaks (rad)."""
-    t = trace["t"]
-    if t.size and transient >= t[-1]:
-        transient = 0.5 * float(t[-1])  # a run shorter than the transient keeps a steady window
-    steady = t >= transient
+    """Per signal, the figures over the whole run ("all") and for t >= transient ("steady";
+    the second half for a run not longer than the transient): e_y (m), e_psi (rad), rudders (rad)."""
+    t = trace[sig.T]
+    transient = metrics.steady_start(t, transient)
+    steady = metrics.steady_window(t, transient)
+    dt = metrics.step_lengths(t)
     out: dict[str, Any] = {"steps": int(t.size), "transient_s": transient,
                            "t_end_s": float(t[-1]) if t.size else 0.0}
-    for ch in ("e_y", "e_psi"):
-        out[f"rms_{ch}"] = _rms(trace[ch][steady])
-        out[f"peak_{ch}"] = _peak(trace[ch][steady])
-        out[f"peak_{ch}_all"] = _peak(trace[ch])
-    for ch in ("alpha_s", "alpha_b"):
-        out[f"peak_{ch}_commanded"] = _peak(trace[ch])
-        out[f"peak_{ch}_commanded_steady"] = _peak(trace[ch][steady])
+    for name in SIGNALS:
+        out[name] = metrics.series_windows(t, trace[name], steady, dt)
     return out
 
 
@@ -44,15 +40,17 @@ def write_summary(path: Path, summary: dict[str, Any]) -> None:
 
 
 def format_summary(s: dict[str, Any]) -> str:
+    e_y, e_psi = s[sig.E_Y]["steady"], s[sig.E_PSI]["steady"]
+    stern, bow = s[sig.ALPHA_S_CMD], s[sig.ALPHA_B_CMD]
     lines = [
         f"controller        {s.get('controller', '?')}",
         f"steps             {s['steps']}  (model time {s['t_end_s']:.3f} s, wall {s.get('wall_s', 0):.2f} s,"
         f" {s.get('steps_per_s', 0):.0f} steps/s)",
-        f"e_y   after {s['transient_s']:g} s  RMS {s['rms_e_y']:.4g} m    peak {s['peak_e_y']:.4g} m",
-        f"e_psi after {s['transient_s']:g} s  RMS {s['rms_e_psi']:.4g} rad  peak {s['peak_e_psi']:.4g} rad",
-        f"rudder peaks      stern {s['peak_alpha_s_commanded']:.4g} rad, "
-        f"bow {s['peak_alpha_b_commanded']:.4g} rad (after the transient: "
-        f"{s['peak_alpha_s_commanded_steady']:.4g}, {s['peak_alpha_b_commanded_steady']:.4g})",
+        f"e_y   after {s['transient_s']:g} s  RMS {e_y['rms']:.4g} m    peak {e_y['peak']:.4g} m",
+        f"e_psi after {s['transient_s']:g} s  RMS {e_psi['rms']:.4g} rad  peak {e_psi['peak']:.4g} rad",
+        f"rudder peaks      stern {stern['all']['peak']:.4g} rad, "
+        f"bow {bow['all']['peak']:.4g} rad (after the transient: "
+        f"{stern['steady']['peak']:.4g}, {bow['steady']['peak']:.4g})",
     ]
     link = s.get("link")
     if link:

@@ -8,7 +8,8 @@ also flushed every ``LIVE_FLUSH_INTERVAL_S`` of wall-clock time so the plots kee
 
 Conventions:
 
-* entity path = signal name (``error/y``, ``rudder/stern/actual``, ``p_hat/3``, ...);
+* entity path = signal name: the names of ``link.signals`` (``e_y``, ``y_d``, ``alpha_s_cmd``,
+  ``alpha_s`` the actual stern rudder, ...) and the controllers' and link's own (``p_hat/3``, ...);
 * timeline ``model_time``: a duration, the simulation time in seconds (stored as integer ns);
 * path map: entities ``map/<name>`` (``map/actual``, ``map/desired``) hold 2D line segments with
   x = east and y = -north. Rerun's 2D views always draw +y downwards (view coordinates are
@@ -39,6 +40,7 @@ import numpy.typing as npt
 import rerun as rr
 import rerun.blueprint as rrb
 
+from link import signals as sig
 from link.clock import WALL, Clock
 
 logger = logging.getLogger(__name__)
@@ -55,14 +57,16 @@ N_PARAMS = 8  # number of adapted parameters p_hat/1 .. p_hat/8 laid out in the 
 _DESIRED_RGB = (255, 140, 0)
 _ACTUAL_RGB = (30, 120, 255)
 _TRUTH_RGB = (150, 150, 150)
-_ROLE_COLORS = {
-    "reference": _DESIRED_RGB,
+_ROLE_COLORS = {  # by a part of the entity path (map/desired, map/actual, p_hat/3, ...)
     "desired": _DESIRED_RGB,
-    "commanded": _DESIRED_RGB,
-    "state": _ACTUAL_RGB,
     "actual": _ACTUAL_RGB,
     "p_hat": _ACTUAL_RGB,
     "p_true": _TRUTH_RGB,
+}
+# Signals of link.signals by role: the reference and the commands as desired, the rest as actual.
+_SIGNAL_COLORS = {
+    **dict.fromkeys((sig.Y_D, sig.PSI_D, sig.ALPHA_S_CMD, sig.ALPHA_B_CMD), _DESIRED_RGB),
+    **dict.fromkeys((sig.Y, sig.PSI, sig.ALPHA_S, sig.ALPHA_B), _ACTUAL_RGB),
 }
 _PATH_RADIUS_UI = 1.5  # line half-width in UI points, independent of zoom
 
@@ -111,6 +115,8 @@ def _viewer_executable() -> str | None:
 
 
 def _series_color(name: str) -> tuple[int, int, int] | None:
+    if name in _SIGNAL_COLORS:
+        return _SIGNAL_COLORS[name]
     for part in name.split("/"):
         color = _ROLE_COLORS.get(part)
         if color is not None:
@@ -367,17 +373,17 @@ def _time_series(name: str, contents: str | list[str]) -> rrb.TimeSeriesView:
 
 def _tracking_tab() -> rrb.Container:
     return rrb.Vertical(
-        _time_series("Tracking errors", "error/**"),
-        _time_series("y desired vs actual", ["reference/y", "state/y"]),
-        _time_series("psi desired vs actual", ["reference/psi", "state/psi"]),
+        _time_series("Tracking errors", [sig.E_Y, sig.E_PSI]),
+        _time_series("y desired vs actual", [sig.Y_D, sig.Y]),
+        _time_series("psi desired vs actual", [sig.PSI_D, sig.PSI]),
         name="Tracking",
     )
 
 
 def _rudder_tab() -> rrb.Container:
     return rrb.Vertical(
-        _time_series("Stern rudder", "rudder/stern/**"),
-        _time_series("Bow rudder", "rudder/bow/**"),
+        _time_series("Stern rudder", [sig.ALPHA_S_CMD, sig.ALPHA_S]),
+        _time_series("Bow rudder", [sig.ALPHA_B_CMD, sig.ALPHA_B]),
         _time_series("Saturated", "saturated"),
         row_shares=[2, 2, 1],
         name="Rudders",

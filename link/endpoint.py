@@ -8,7 +8,7 @@ import select
 from pathlib import Path
 from typing import Any
 
-from link import cli
+from link.cli import Stop
 from link.clock import WALL, Clock
 from link.codec import PymavlinkCodec
 from link.faults import FaultSpec, FaultyTransport
@@ -21,6 +21,20 @@ MAX_DATAGRAMS_PER_POLL = 4096  # bounds one poll even under a flood
 MAX_DATAGRAM_BYTES = 4096  # MAVLink 2 frames are at most 280 bytes; a bigger datagram is dropped unparsed
 
 
+class _NoStop:
+    """An endpoint without a Stop (tests, harnesses): nothing ever stops it."""
+
+    __slots__ = ()
+    stopped: str | None = None
+    wakeup_fd: int | None = None
+
+    def raise_if_stopped(self) -> None:
+        pass
+
+
+_NO_STOP = _NoStop()
+
+
 class Endpoint:
     """Own system and component ids; non-blocking receive of whole datagrams.
 
@@ -28,11 +42,13 @@ class Endpoint:
     given, as MAVProxy logs both directions (frames refused for their signature included,
     so the log shows what was tried; bytes that are not MAVLink are counted, not logged).
     Signing and fault injection are off unless configured, and cost nothing then.
+    A program passes its `Stop` (from run_main): a signal then stops it at the next poll()
+    or wait(); without one the endpoint handles no signals.
     """
 
     def __init__(self, url: str, system: int, component: int, tlog: Path | str | None = None,
                  signing: SigningConfig | None = None, faults: FaultSpec | None = None,
-                 clock: Clock = WALL) -> None:
+                 clock: Clock = WALL, stop: Stop | None = None) -> None:
         if not (1 <= system <= 255 and 0 <= component <= 255):
             raise ValueError(f"system id must be 1-255 and component id 0-255, got {system}, {component}")
         self.url, self.clock = url, clock
@@ -46,8 +62,10 @@ class Endpoint:
         if self.tlog is not None:
             self.codec.frames = []
         self.signing = signing is not None
-        if cli._installed:
-            cli.stop_at_safe_points()  # a program's endpoint: stop between steps, not inside one
+        self.stop = stop
+        self._stop: Stop | _NoStop = _NO_STOP if stop is None else stop
+        if stop is not None:
+            stop.at_safe_points()  # a program's endpoint: stop between steps, not inside one
         self.sent = 0
         self.received_datagrams = 0
         self.oversize = 0
@@ -79,8 +97,8 @@ class Endpoint:
 
     def poll(self) -> list[Received]:
         """Everything that has arrived, without blocking."""
-        if cli._stopped is not None:
-            cli.raise_if_stopped()
+        if self._stop.stopped is not None:
+            self._stop.raise_if_stopped()
         if self.faulty is not None:
             self.faulty.pump()
         out: list[Received] = []
@@ -113,13 +131,15 @@ class Endpoint:
             due = self.faulty.next_due()
             if due is not None:
                 timeout = min(timeout, due - self.clock.now())
-        fds = [self.raw.fileno()] if cli.wakeup_fd is None else [self.raw.fileno(), cli.wakeup_fd]
+        stop = self._stop
+        wakeup_fd = stop.wakeup_fd
+        fds = [self.raw.fileno()] if wakeup_fd is None else [self.raw.fileno(), wakeup_fd]
         readable, _, _ = select.select(fds, [], [], max(timeout, 0.0))
-        if cli._stopped is not None:
-            if cli.wakeup_fd is not None:
+        if stop.stopped is not None:
+            if wakeup_fd is not None:
                 with contextlib.suppress(OSError):
-                    os.read(cli.wakeup_fd, 512)  # drained, so a program finishing up does not spin
-            cli.raise_if_stopped()
+                    os.read(wakeup_fd, 512)  # drained, so a program finishing up does not spin
+            stop.raise_if_stopped()
         return bool(readable) and self.raw.fileno() in readable
 
     def receive(self, timeout: float) -> list[Received]:

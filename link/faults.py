@@ -21,13 +21,13 @@ the owner's back. What the tlog records is what the side meant to send, before t
 
 from __future__ import annotations
 
-import argparse
 import heapq
 import math
 import random
 from dataclasses import asdict, dataclass
 
 from link.clock import WALL, Clock
+from link.options import Section, build, opt
 
 REORDER_MAX_HOLD_S = 0.05
 
@@ -38,12 +38,12 @@ class FaultError(ValueError):
 
 @dataclass(frozen=True, slots=True)
 class FaultSpec:
-    loss: float = 0.0
-    duplicate: float = 0.0
-    reorder: float = 0.0
-    delay: float = 0.0  # wall s
-    jitter: float = 0.0  # wall s
-    seed: int = 0
+    loss: float = opt(0.0, "drop probability", "-")
+    duplicate: float = opt(0.0, "duplicate probability", "-")
+    reorder: float = opt(0.0, "probability a datagram is sent after the next one", "-")
+    delay: float = opt(0.0, "added delay", "wall s")
+    jitter: float = opt(0.0, "extra delay uniform in [0, jitter]", "wall s")
+    seed: int = opt(0, "seed of the fault decisions (mixed with this side's ids)")
 
     def __post_init__(self) -> None:
         for name in ("loss", "duplicate", "reorder"):
@@ -144,22 +144,10 @@ class FaultyTransport:
         return {**asdict(self.stats), **{f"spec_{k}": v for k, v in asdict(self.spec).items()}}
 
 
-def add_fault_args(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("fault injection on what this side sends (off by default)")
-    g.add_argument("--fault-loss", type=float, default=0.0, metavar="P", help="drop probability")
-    g.add_argument("--fault-duplicate", type=float, default=0.0, metavar="P", help="duplicate probability")
-    g.add_argument("--fault-reorder", type=float, default=0.0, metavar="P",
-                   help="probability a datagram is sent after the next one")
-    g.add_argument("--fault-delay", type=float, default=0.0, metavar="S", help="added delay, wall s")
-    g.add_argument("--fault-jitter", type=float, default=0.0, metavar="S",
-                   help="extra delay uniform in [0, S], wall s")
-    g.add_argument("--fault-seed", type=int, default=0)
+FAULTS = Section("faults", FaultSpec, prefix="fault-")  # on what this side sends; off by default
 
 
-FAULT_FLAGS = ("fault_loss", "fault_duplicate", "fault_reorder", "fault_delay", "fault_jitter", "fault_seed")
-
-
-def faults_from(args: argparse.Namespace) -> FaultSpec | None:
-    spec = FaultSpec(loss=args.fault_loss, duplicate=args.fault_duplicate, reorder=args.fault_reorder,
-                     delay=args.fault_delay, jitter=args.fault_jitter, seed=args.fault_seed)
+def faults_from(table: dict | None) -> FaultSpec | None:
+    """The injector the `faults` table asks for; None when it impairs nothing."""
+    spec = build(FaultSpec, table, "faults")
     return spec if spec.active else None

@@ -194,6 +194,16 @@ def to_normalized(alpha: float, full_scale: float) -> float:
     return alpha / full_scale
 
 
+def from_normalized(control: float, full_scale: float) -> float | None:
+    """Normalized control to rudder angle (rad): clip(control, -1, 1) * full_scale.
+
+    None when the control is not finite: such a value is refused, never applied.
+    """
+    if not math.isfinite(control):
+        return None
+    return max(-1.0, min(1.0, control)) * full_scale
+
+
 def to_pwm(control: float) -> int:
     """Normalized control to servo PWM, 1500 +/- 400 us, as SERVO_OUTPUT_RAW reports it."""
     return round(1500 + 400 * max(-1.0, min(1.0, control)))

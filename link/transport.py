@@ -25,6 +25,13 @@ MAX_DATAGRAM = 65535
 MAX_PEERS = 8  # udpin: peers that get our telemetry
 
 
+def free_udp_port(host: str = "127.0.0.1") -> int:
+    """A UDP port free on `host` now (the OS's choice), for a launcher to hand to both sides."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
+
+
 class LinkError(OSError):
     """A connection string that cannot be opened, with the reason in one line."""
 

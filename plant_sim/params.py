@@ -3,23 +3,15 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass
 
 from link.coefficients import PAPER, Coefficients
+from link.description import ParameterError, Rudders
+from link.description import positive as _positive
+from link.options import DEG, opt
 
-
-class ParameterError(ValueError):
-    """A plant configuration that cannot be simulated."""
-
-
-def _positive(name: str, value: float) -> None:
-    if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise ParameterError(f"{name} must be a positive finite number, got {value!r}")
-
-
-def _optional_positive(name: str, value: float | None) -> None:
-    if value is not None:
-        _positive(name, value)
+__all__ = ["CrossFlowDrag", "Current", "Drift", "ParameterError", "PlantParams", "Rudders"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -29,11 +21,11 @@ class CrossFlowDrag:
     Nondimensional lengths (/ L): the hull runs from `tail` to `nose` about the origin.
     """
 
-    cd: float = 0.5  # cross-flow drag coefficient Cd_y, -
-    height: float = 0.1  # hull height h(z), constant, / L
-    tail: float = -0.5  # / L
-    nose: float = 0.5  # / L
-    strips: int = 8  # Gauss-Legendre points
+    cd: float = opt(0.5, "cross-flow drag coefficient Cd_y", "-")
+    height: float = opt(0.1, "hull height h(z), constant", "/ L")
+    tail: float = opt(-0.5, "hull's aft end", "/ L")
+    nose: float = opt(0.5, "hull's forward end", "/ L")
+    strips: int = opt(8, "Gauss-Legendre points of the strip integral")
 
     def __post_init__(self) -> None:
         _positive("drag cd", self.cd)
@@ -52,13 +44,14 @@ class Current:
     (Fossen), sampled exactly once per control period and clipped to [v_min, v_max].
     """
 
-    mean: float = 0.0  # m/s
-    beta_c: float = math.pi / 2  # rad, direction the current flows towards (pi/2: east)
-    sigma: float = 0.0  # m/s / sqrt(s), white-noise intensity
-    mu: float = 0.1  # 1/s, inverse time constant
-    v_min: float = 0.0  # m/s
-    v_max: float = 1.0  # m/s
-    seed: int = 0
+    mean: float = opt(0.0, "mean current speed", "m/s", flag="--current-speed")
+    beta_c: float = opt(math.pi / 2, "direction the current flows towards, from north", "rad",
+                        flag="--current-direction", shown=DEG)
+    sigma: float = opt(0.0, "Gauss-Markov white-noise intensity", "m/s/sqrt(s)")
+    mu: float = opt(0.1, "Gauss-Markov inverse time constant", "1/s")
+    v_min: float = opt(0.0, "lowest current speed", "m/s", flag="--current-min")
+    v_max: float = opt(1.0, "highest current speed", "m/s", flag="--current-max")
+    seed: int = opt(0, "seed of the current's random process", flag="--seed")
 
     def __post_init__(self) -> None:
         for name in ("mean", "beta_c", "sigma", "v_min", "v_max"):
@@ -77,8 +70,8 @@ class Current:
 class Drift:
     """Gradual variation of the plant's coefficients: p(t) = p0 (1 + delta min(t/T, 1))."""
 
-    delta: float = 0.0  # relative change at t >= T, -
-    ramp_time: float = 10.0  # T, s
+    delta: float = opt(0.0, "relative change of every coefficient at t >= T", "-", flag="--drift")
+    ramp_time: float = opt(10.0, "T, the time the drift takes", "s", flag="--drift-time")
 
     def __post_init__(self) -> None:
         if not math.isfinite(self.delta) or self.delta <= -0.9:
@@ -89,41 +82,27 @@ class Drift:
         return 1.0 + self.delta * min(t / self.ramp_time, 1.0)
 
 
-@dataclass(frozen=True, slots=True)
-class Rudders:
-    """Rudder actuators; None means absent (the paper preset has no limit, rate or lag)."""
-
-    limit: float | None = None  # rad, |alpha| <= limit
-    rate_limit: float | None = None  # rad/s
-    time_constant: float | None = None  # s, first-order lag
-    full_scale: float = 1000.0  # rad: a normalized command of 1.0 on the wire
-
-    def __post_init__(self) -> None:
-        _optional_positive("rudder limit", self.limit)
-        _optional_positive("rudder rate_limit", self.rate_limit)
-        _optional_positive("rudder time_constant", self.time_constant)
-        _positive("rudder full_scale", self.full_scale)
-        if self.limit is not None and self.limit > self.full_scale:
-            raise ParameterError(
-                f"rudder limit {self.limit} rad exceeds the wire's full scale {self.full_scale} rad"
-            )
+def _coefficients(overrides: Mapping[str, float]) -> Coefficients:
+    """The paper's coefficients with some replaced by name (ModelError names an unknown one)."""
+    return Coefficients.from_dict({**PAPER.as_dict(), **{k: float(v) for k, v in overrides.items()}})
 
 
 @dataclass(frozen=True, slots=True)
 class PlantParams:
     """Everything the simulator needs. Times in model seconds (t' = t U / L)."""
 
-    coefficients: Coefficients = PAPER
-    u: float = 1.0  # cruise speed, m/s (u' = 1)
-    dt: float = 1e-3  # control period, s
-    substeps: int = 1  # RK4 steps per control period
-    drag: CrossFlowDrag | None = None
-    current: Current = field(default_factory=Current)
-    drift: Drift = field(default_factory=Drift)
-    rudders: Rudders = field(default_factory=Rudders)
-    y0: float = 0.0  # m
-    psi0: float = math.radians(30.0)  # rad
-    x0: float = 0.0  # m
+    coefficients: Coefficients = opt(PAPER, "override a true coefficient, e.g. --set m=0.04 (repeatable)",
+                                     flag="--set", table=_coefficients)
+    u: float = opt(1.0, "cruise speed (u' = 1)", "m/s", flag="--cruise-speed")
+    dt: float = opt(1e-3, "control period", "model s")
+    substeps: int = opt(1, "RK4 steps per control period")
+    drag: CrossFlowDrag | None = opt(None, "cross-flow drag, eqs (5)-(6)")
+    current: Current = opt(factory=Current)
+    drift: Drift = opt(factory=Drift)
+    rudders: Rudders = opt(factory=Rudders, option=False)  # the vehicle description's (link.description)
+    y0: float = opt(0.0, "initial sway position", "m")
+    psi0: float = opt(math.radians(30.0), "initial heading", "rad", shown=DEG)
+    x0: float = opt(0.0, "initial surge position", "m")
 
     def __post_init__(self) -> None:
         _positive("cruise speed u", self.u)

@@ -8,6 +8,7 @@ starts at 0, so currents and drift are the same whenever the vehicle booted.
 
 from __future__ import annotations
 
+import enum
 import logging
 import math
 from array import array
@@ -17,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from link import messages as m
+from link import signals as sig
 from link.endpoint import Endpoint
 from link.watch import Periodic
 from plant_sim.plant import PlantState
@@ -31,13 +33,19 @@ def odometry_of(s: PlantState, depth: float, boot_s: float = 0.0) -> m.Odometry:
     return m.Odometry(boot_s + s.t, s.x_n, s.y_e, depth, s.psi, s.u_g, s.v_g, 0.0, s.r)
 
 
+class TelemetryKind(enum.StrEnum):
+    ODOMETRY = "odometry"  # ODOMETRY every step (time_usec stamps it)
+    ARDUPILOT = "ardupilot"  # ATTITUDE + LOCAL_POSITION_NED only, as ArduPilot sends
+
+
 class Trace:
     """Per-step truth of the vehicle, kept for tests and studies (float64, 80 bytes a step).
 
-    `t` is model time (the plant's, from 0), not the vehicle's boot-relative stamp.
+    `t` is model time (the plant's, from 0), not the vehicle's boot-relative stamp. The columns
+    are names of link.signals (x, y: north, east; alpha_s, alpha_b: the actual rudders).
     """
 
-    FIELDS = ("t", "x_n", "y_e", "psi", "v", "r", "alpha_s", "alpha_b", "vc_n", "vc_e")
+    FIELDS = (sig.T, sig.X, sig.Y, sig.PSI, sig.V, sig.R, sig.ALPHA_S, sig.ALPHA_B, sig.VC_N, sig.VC_E)
 
     def __init__(self) -> None:
         self.data = array("d")
@@ -62,9 +70,10 @@ class Publisher:
     """Telemetry out: per step (ODOMETRY, or ATTITUDE + LOCAL_POSITION_NED as ArduPilot), the
     secondary messages at `telemetry_rate` of model time, and the 1 Hz messages of wall time."""
 
-    def __init__(self, link: Endpoint, *, telemetry: str, depth: float, datum: tuple[float, float, float],
-                 secondary_every: int, full_scale: float, boot_s: float = 0.0) -> None:
-        self.link, self.telemetry, self.depth, self.datum = link, telemetry, depth, datum
+    def __init__(self, link: Endpoint, *, telemetry: TelemetryKind | str, depth: float,
+                 datum: tuple[float, float, float], secondary_every: int, full_scale: float,
+                 boot_s: float = 0.0) -> None:
+        self.link, self.telemetry, self.depth, self.datum = link, TelemetryKind(telemetry), depth, datum
         self.secondary_every, self.full_scale, self.boot_s = secondary_every, full_scale, boot_s
         self.heartbeat = Periodic(1.0)  # wall s
         self.sys_status = Periodic(1.0)  # wall s
@@ -87,9 +96,9 @@ class Publisher:
     def step(self, s: PlantState, k: int) -> None:
         """The state after step k."""
         self.trace.add(s)
-        if self.telemetry == "odometry":
+        if self.telemetry is TelemetryKind.ODOMETRY:
             self.odometry(s)
-        if self.telemetry == "ardupilot" or k % self.secondary_every == 0:
+        if self.telemetry is TelemetryKind.ARDUPILOT or k % self.secondary_every == 0:
             self._secondary(s, k)
 
     def _secondary(self, s: PlantState, k: int) -> None:
@@ -98,13 +107,13 @@ class Publisher:
         vn, ve = s.u_g * c - s.v_g * sn, s.u_g * sn + s.v_g * c
         self.link.send(m.Attitude(t, 0.0, 0.0, s.psi, 0.0, 0.0, s.r))
         self.link.send(m.LocalPositionNed(t, s.x_n, s.y_e, self.depth, vn, ve, 0.0))
-        if self.telemetry == "ardupilot" and k % self.secondary_every:
+        if self.telemetry is TelemetryKind.ARDUPILOT and k % self.secondary_every:
             return
         lat0, lon0, alt0 = self.datum
         lat = lat0 + math.degrees(s.x_n / EARTH_RADIUS)
         lon = lon0 + math.degrees(s.y_e / (EARTH_RADIUS * math.cos(math.radians(lat))))
         self.link.send(m.GlobalPosition(t, lat, lon, alt0 - self.depth, -self.depth, vn, ve, 0.0, s.psi))
-        controls = (s.alpha_s / self.full_scale, s.alpha_b / self.full_scale)
+        controls = (m.to_normalized(s.alpha_s, self.full_scale), m.to_normalized(s.alpha_b, self.full_scale))
         self.link.send(m.ServoOutputRaw(t, tuple(m.to_pwm(x) for x in controls)))
         self.link.send(m.ActuatorOutputs(t, controls))
 

@@ -18,7 +18,7 @@ deadline is read from the injected clock (link.clock), so tests drive it exactly
 
 from __future__ import annotations
 
-import json
+import enum
 import logging
 import math
 from dataclasses import dataclass
@@ -31,14 +31,16 @@ from link import messages as m
 from link.cli import PeerLostError
 from link.clock import WALL, Clock
 from link.endpoint import Endpoint
+from link.files import write_json
+from link.options import opt
 from link.watch import LinkWatch, Periodic
 from plant_sim.gate import REFUSALS, Gate
 from plant_sim.params import ParameterError
 from plant_sim.plant import Plant
-from plant_sim.publisher import Publisher, Trace, odometry_of
+from plant_sim.publisher import Publisher, TelemetryKind, Trace, odometry_of
 
-__all__ = ["REFUSALS", "Trace", "Vehicle", "VehicleConfig", "odometry_of", "rudders_from_controls",
-           "stamp_us"]
+__all__ = ["REFUSALS", "Mode", "TelemetryKind", "Trace", "Vehicle", "VehicleConfig", "odometry_of",
+           "rudders_from_controls", "stamp_us"]
 
 log = logging.getLogger(__name__)
 REANCHOR_BEHIND_S = 0.25  # realtime: further behind the wall clock than this, stop catching up
@@ -46,35 +48,40 @@ FORCE_ARM_MAGIC = 21196.0  # MAV_CMD_COMPONENT_ARM_DISARM param2: force (ArduPil
 LINGER_S = 2.0  # wall s after the last step for the controller to disarm
 
 
+class Mode(enum.StrEnum):
+    LOCKSTEP = "lockstep"  # the plant steps when the command for the last state has come
+    REALTIME = "realtime"  # the plant steps with the wall clock, holding the last command
+
+
 @dataclass(frozen=True, slots=True)
 class VehicleConfig:
-    mode: str = "lockstep"  # "lockstep" or "realtime"
-    speed: float = 1.0  # realtime: model seconds per wall second
-    duration: float | None = None  # model s; None runs until stopped
-    lockstep_timeout: float = 5.0  # wall s without the awaited command
-    lockstep_resend: float = 0.25  # wall s without the awaited command before the state is sent again
-    wait_timeout: float = 60.0  # wall s for a controller to arm us
-    failsafe_timeout: float = 0.5  # wall s of controller silence before neutral rudders
-    telemetry: str = "odometry"  # "odometry", or "ardupilot" (ATTITUDE + LOCAL_POSITION_NED only)
-    telemetry_rate: float = 50.0  # Hz of model time for the secondary messages
-    datum_lat: float = 47.0  # deg
-    datum_lon: float = 8.0  # deg
-    datum_alt: float = 0.0  # m, MSL of the surface
-    depth: float = 5.0  # m
-    controller_system: int = 1  # the only sender whose commands are obeyed
-    controller_component: int = 191  # MAV_COMP_ID_ONBOARD_COMPUTER, the autopilot's default
-    report_interval: float = 1.0  # wall s between STATUSTEXT reports of one kind of refusal
-    boot_time: float = 0.0  # s: the vehicle's clock (time since boot) when the simulation starts
-    until_disarmed: bool = False  # end the run once the controller, having armed us, disarms
+    mode: Mode = opt(Mode.LOCKSTEP, "how the plant's time runs")
+    speed: float = opt(1.0, "realtime: model seconds per wall second", "-")
+    duration: float | None = opt(None, "model time to run; none: until stopped", "model s")
+    lockstep_timeout: float = opt(5.0, "lockstep: silence before the controller is given up", "wall s")
+    lockstep_resend: float = opt(0.25, "lockstep: silence before the state is sent again", "wall s")
+    wait_timeout: float = opt(60.0, "wait for a controller to arm the vehicle", "wall s")
+    failsafe_timeout: float = opt(0.5, "controller silence before neutral rudders", "wall s")
+    telemetry: TelemetryKind = opt(TelemetryKind.ODOMETRY, "the telemetry messages sent every step")
+    telemetry_rate: float = opt(50.0, "rate of the secondary messages", "Hz of model time")
+    datum_lat: float = opt(47.0, "latitude of the local origin", "deg")
+    datum_lon: float = opt(8.0, "longitude of the local origin", "deg")
+    datum_alt: float = opt(0.0, "MSL altitude of the surface", "m")
+    depth: float = opt(5.0, "depth the vehicle holds", "m")
+    controller_system: int = opt(1, "system id of the only controller obeyed (the autopilot's)")
+    controller_component: int = opt(191, "its component id (191: MAV_COMP_ID_ONBOARD_COMPUTER)")
+    report_interval: float = opt(1.0, "between STATUSTEXT reports of one kind of refusal", "wall s")
+    boot_time: float = opt(0.0, "the vehicle's clock (time since boot) at the start, as a vehicle "
+                                "up that long stamps its telemetry", "s")
+    until_disarmed: bool = opt(False, "end the run (exit 0) once the controller that armed the vehicle "
+                                      "disarms it")
 
     def __post_init__(self) -> None:
         if not (1 <= self.controller_system <= 255 and 0 <= self.controller_component <= 255):
             raise ParameterError(f"controller ids must be system 1-255 and component 0-255, "
                                  f"got {self.controller_system}/{self.controller_component}")
-        if self.mode not in ("lockstep", "realtime"):
-            raise ParameterError(f"mode must be 'lockstep' or 'realtime', got {self.mode!r}")
-        if self.telemetry not in ("odometry", "ardupilot"):
-            raise ParameterError(f"telemetry must be 'odometry' or 'ardupilot', got {self.telemetry!r}")
+        object.__setattr__(self, "mode", Mode(self.mode))  # a name from code, checked like a flag
+        object.__setattr__(self, "telemetry", TelemetryKind(self.telemetry))
         for name in ("speed", "lockstep_timeout", "lockstep_resend", "wait_timeout", "failsafe_timeout",
                      "telemetry_rate", "report_interval"):
             value = getattr(self, name)
@@ -86,7 +93,7 @@ class VehicleConfig:
         if not (math.isfinite(self.boot_time) and 0 <= self.boot_time < 49 * 86400):
             raise ParameterError(f"boot time must be between 0 and 49 days (time_boot_ms is 32 bits), "
                                  f"got {self.boot_time} s")
-        if self.mode == "lockstep" and self.telemetry == "ardupilot":
+        if self.mode is Mode.LOCKSTEP and self.telemetry is TelemetryKind.ARDUPILOT:
             raise ParameterError("lockstep needs ODOMETRY (its time_usec stamps each step); "
                                  "use --telemetry ardupilot with --mode realtime")
 
@@ -101,10 +108,11 @@ def rudders_from_controls(controls: tuple[float, ...], full_scale: float) -> tup
 
     None when a control is not finite: such a command is refused, never applied.
     """
-    c_s, c_b = controls[m.RUDDER_STERN], controls[m.RUDDER_BOW]
-    if not (math.isfinite(c_s) and math.isfinite(c_b)):
+    alpha_s = m.from_normalized(controls[m.RUDDER_STERN], full_scale)
+    alpha_b = m.from_normalized(controls[m.RUDDER_BOW], full_scale)
+    if alpha_s is None or alpha_b is None:
         return None
-    return (max(-1.0, min(1.0, c_s)) * full_scale, max(-1.0, min(1.0, c_b)) * full_scale)
+    return (alpha_s, alpha_b)
 
 
 class Vehicle:
@@ -194,7 +202,7 @@ class Vehicle:
         c_s, c_b = tgt.controls[m.RUDDER_STERN], tgt.controls[m.RUDDER_BOW]
         if c_s > 1.0 or c_s < -1.0 or c_b > 1.0 or c_b < -1.0:
             self.gate.refused["clamped"] += 1  # applied, clamped to full scale
-        if self.cfg.mode == "lockstep":
+        if self.cfg.mode is Mode.LOCKSTEP:
             if tgt.time_usec == self.awaited:
                 self.arrived = alpha
                 self.accepted_targets += 1
@@ -219,7 +227,7 @@ class Vehicle:
             self.gate.collect_link_refusals(now)
         beat = self.publisher.housekeeping(now, armed=self.armed, failsafe=self.failsafe,
                                            figures=self._status)
-        if beat and self.cfg.mode == "lockstep" and not self.armed:
+        if beat and self.cfg.mode is Mode.LOCKSTEP and not self.armed:
             # Waiting: the state once a second, so a controller sees where (and when) we are;
             # a restarted vehicle shows its boot time going backwards this way.
             self.publisher.odometry(self.plant.state())
@@ -284,7 +292,7 @@ class Vehicle:
         lost, the controller would wait for it (and never reach its end) instead of disarming."""
         start = self.clock.now()
         deadline = start + min(self.cfg.lockstep_timeout, LINGER_S)
-        resend = start + self.cfg.lockstep_resend if self.cfg.mode == "lockstep" else math.inf
+        resend = start + self.cfg.lockstep_resend if self.cfg.mode is Mode.LOCKSTEP else math.inf
         while self.armed and (now := self.clock.now()) < deadline:
             if now >= resend:
                 self.publisher.odometry(self.plant.state())
@@ -335,7 +343,7 @@ class Vehicle:
         log.info("vehicle %d/%d on %s; controller %d/%d; signing %s; booted %g s ago",
                  self.link.codec.system, self.link.codec.component, self.link.describe(),
                  *self.gate.controller, "on" if self.link.signing else "off", self.cfg.boot_time)
-        if self.cfg.mode == "lockstep":
+        if self.cfg.mode is Mode.LOCKSTEP:
             self.run_lockstep()
         else:
             self.run_realtime()
@@ -362,7 +370,4 @@ class Vehicle:
         }
 
     def write_summary(self, path: Path) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(self.summary(), indent=2, sort_keys=True) + "\n")
-        tmp.replace(path)  # a reader never sees half a summary
+        write_json(path, self.summary())

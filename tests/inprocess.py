@@ -1,7 +1,7 @@
 """In-process closed loop for tests that feeds the controller the plant's exact float64 state.
 
 (The loop through the wire codec, which must equal a UDP run step for step, is the study's
-`autopilot.study.run_in_process`.)
+`autopilot.launch.cosim`.)
 """
 
 from __future__ import annotations

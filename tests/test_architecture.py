@@ -13,8 +13,9 @@ REPO = Path(__file__).resolve().parent.parent
 # The plant_sim modules each launcher may import: what it imports today. A new one must be added
 # here on purpose, so reaching into the simulator's internals (dynamics, integrator) shows up.
 LAUNCHERS: dict[str, set[str]] = {
-    "autopilot/hil.py": {"plant_sim.params"},  # Drift, for the truth file (inside a function)
-    "autopilot/study.py": {"plant_sim.cli", "plant_sim.params", "plant_sim.plant", "plant_sim.vehicle"},
+    "autopilot/launch/hil.py": {"plant_sim.config", "plant_sim.vehicle"},  # options, Mode
+    "autopilot/launch/study.py": {"plant_sim.config"},  # the plant's options, the rudder limit
+    "autopilot/launch/cosim.py": {"plant_sim.config", "plant_sim.plant", "plant_sim.vehicle"},
 }
 
 

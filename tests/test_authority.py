@@ -58,12 +58,13 @@ def test_second_controller_is_refused_and_still_hears_telemetry(tmp_path, pair):
     assert [r for _, r in report["acks"]] == [MAV_RESULT_DENIED] * 20
     assert report["received"]["ODOMETRY"] > 30 and report["received"]["STATUSTEXT"] >= 1
     tr, ap_tr = p.vehicle_trace(), p.autopilot_trace()
-    for rudder in ("alpha_s", "alpha_b"):  # nothing the second controller sent was ever applied
-        assert applied_only_from(tr[rudder], ap_tr[rudder]), rudder
+    for actual, commanded in (("alpha_s", "alpha_s_cmd"), ("alpha_b", "alpha_b_cmd")):
+        # nothing the second controller sent was ever applied
+        assert applied_only_from(tr[actual], ap_tr[commanded]), actual
     texts = [x.text for x in tlog_messages(tmp_path / "vehicle.tlog") if x.get_type() == "STATUSTEXT"]
     assert any("not from controller 1/192" in t for t in texts), texts
     summary = p.summary()
-    assert summary["t_end_s"] > duration - 0.025 and summary["rms_e_y"] < 0.03, summary
+    assert summary["t_end_s"] > duration - 0.025 and summary["e_y"]["steady"]["rms"] < 0.03, summary
 
 
 def test_authority_is_configurable_and_enforced_in_process(tmp_path):

@@ -17,19 +17,20 @@ from tests.procs import free_port, one_line_error, run
     ("plant_sim", "auv-sim", ["--set", "mass=1", "--check"], "unknown coefficient"),
     ("plant_sim", "auv-sim", ["--dt", "0", "--check"], "control period dt"),
     ("plant_sim", "auv-sim", ["--dt=-1e-3", "--check"], "control period dt"),
-    ("plant_sim", "auv-sim", ["--dt", "abc"], "invalid float value: 'abc'"),
+    ("plant_sim", "auv-sim", ["--dt", "abc"], "--dt: expected a number, got 'abc'"),
     ("plant_sim", "auv-sim", ["--rudder-limit", "-0.4", "--check"], "rudder limit"),
     ("autopilot", "auv-autopilot", ["--dt", "0"], "--dt must be positive"),
     ("autopilot", "auv-autopilot", ["--lambda1", "-5"], "lambda1 must be a positive"),
-    ("autopilot.hil", "auv-hil", ["--dt", "0"], "--dt must be positive"),
-    ("autopilot.hil", "auv-hil", ["--set-nothing"], "unrecognized arguments"),
-    ("autopilot.hil", "auv-hil", ["--drift", "-5"], "drift delta"),
+    ("autopilot.launch.hil", "auv-hil", ["--dt", "0"], "--dt must be positive"),
+    ("autopilot.launch.hil", "auv-hil", ["--set-nothing"], "unrecognized arguments"),
+    ("autopilot.launch.hil", "auv-hil", ["--drift", "-5"], "drift delta"),
     ("autopilot", "auv-autopilot",
      ["--controller", "adaptive", "--filter-form", "edot+phi*e", "--phi", "100"],
      r"Y = e' \+ phi e with phi = 100.0 1/s is not strictly positive real"),
     ("autopilot", "auv-autopilot", ["--controller", "adaptive", "--gamma", "-1"], "gamma"),
-    ("autopilot", "auv-autopilot", ["--config", "/nonexistent/c.json"], "cannot read controller config"),
-    ("autopilot.hil", "auv-hil", ["--controller", "fuzzy", "--phi", "0"], r"phi\[0\] must be a positive"),
+    ("autopilot", "auv-autopilot", ["--config", "/nonexistent/c.json"], "cannot read config"),
+    ("autopilot.launch.hil", "auv-hil", ["--controller", "fuzzy", "--phi", "0"],
+     r"phi\[0\] must be a positive"),
 ])
 def test_refused_with_one_line(module, prog, args, match):
     proc = run(module, *args, timeout=60)
@@ -56,11 +57,13 @@ def test_no_vehicle_is_a_clear_timeout(tmp_path):
 
 
 @pytest.mark.parametrize("content, match", [
-    ('{"controller": "adaptive", "phy": 100}', r"unknown key\(s\) phy"),
-    ('{"controller": "pid"}', "unknown controller 'pid'"),
-    ('{"rule_base": "fancy"}', "unknown rule base 'fancy'"),
-    ('[1, 2]', "must hold a JSON object"),
-    ('{"phi": ', "cannot read controller config"),
+    ('{"control": {"controller": "adaptive", "phy": 100}}', r"unknown key\(s\) phy in control"),
+    ('{"control": {"controller": "pid"}}', "unknown controller 'pid'"),
+    ('{"control": {"rule_base": "fancy"}}', "unknown rule base 'fancy'"),
+    ('{"control": {"phi": "big"}}', r"control.phi must be float, got 'big'"),
+    ('{"controller": "adaptive"}', "unknown section.s. controller in .*; known: control, run"),
+    ('[1, 2]', "must hold a table"),
+    ('{"phi": ', "cannot read config"),
 ])
 def test_bad_config_file_refused(tmp_path, content, match):
     path = tmp_path / "c.json"

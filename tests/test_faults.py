@@ -11,8 +11,7 @@ import signal
 import numpy as np
 import pytest
 
-from autopilot.config import ControllerSettings
-from autopilot.study import SCENARIOS, run_in_process
+from autopilot.launch import cosim
 from link.clock import SimClock
 from link.faults import FaultError, FaultSpec, FaultyTransport
 from tests.harness import wait_until
@@ -112,37 +111,38 @@ def test_bad_fault_flags_refused_with_one_line(flags, match):
 def test_realtime_tracking_under_10_percent_loss_and_20_ms_jitter(tmp_path):
     # 100 Hz: at 1 kHz, beside two CPU-bound processes on this 2-core machine, the autopilot
     # was once starved for the vehicle's 0.5 s failsafe timeout; 20 ms of jitter is 2 periods.
-    proc = run("autopilot.hil", "--mode", "realtime", "--dt", "0.01", "--duration", "6",
+    proc = run("autopilot.launch.hil", "--mode", "realtime", "--dt", "0.01", "--duration", "6",
                "--fault-loss", "0.1", "--fault-jitter", "0.02", "--fault-seed", "1",
                "--run-dir", str(tmp_path), timeout=120)
     assert proc.returncode == 0, proc.stderr
     s = json.loads((tmp_path / "summary.json").read_text())
     ap_faults, veh_faults = s["link"]["faults"], s["vehicle"]["link"]["faults"]
-    print(f"\nloss 10 % + jitter 20 ms, real time: RMS e_y {s['rms_e_y']:.4g} m (peak {s['peak_e_y']:.4g}), "
-          f"RMS e_psi {s['rms_e_psi']:.4g} rad (peak {s['peak_e_psi']:.4g}) after 2 s; {s['steps']} control "
+    e_y, e_psi = s["e_y"]["steady"], s["e_psi"]["steady"]
+    print(f"\nloss 10 % + jitter 20 ms, real time: RMS e_y {e_y['rms']:.4g} m (peak {e_y['peak']:.4g}), "
+          f"RMS e_psi {e_psi['rms']:.4g} rad (peak {e_psi['peak']:.4g}) after 2 s; {s['steps']} control "
           f"steps; dropped {veh_faults['dropped']}/{veh_faults['offered']} telemetry, "
           f"{ap_faults['dropped']}/{ap_faults['offered']} commands; stale refused: autopilot "
           f"{s['safety']['refused'].get('stale', 0)}, vehicle {s['vehicle']['refused']['stale']}")
     assert 0.08 < veh_faults["dropped"] / veh_faults["offered"] < 0.12
     assert 0.07 < ap_faults["dropped"] / ap_faults["offered"] < 0.13
     # Measured at 100 Hz with these faults: RMS e_y 0.012 m (peak 0.022), e_psi 0.017 rad (peak 0.030).
-    assert s["rms_e_y"] < 0.03 and s["peak_e_y"] < 0.1, s
-    assert s["rms_e_psi"] < 0.03 and s["peak_e_psi"] < 0.1, s
+    assert e_y["rms"] < 0.03 and e_y["peak"] < 0.1, s
+    assert e_psi["rms"] < 0.03 and e_psi["peak"] < 0.1, s
     assert s["vehicle"]["failsafes"] == 0 and s["vehicle"]["nonfinite_state_values"] == 0
 
 
 def test_lockstep_is_deterministic_under_loss_duplication_and_reordering(tmp_path):
     duration = 1.0
-    proc = run("autopilot.hil", "--duration", str(duration), "--fault-loss", "0.02",
+    proc = run("autopilot.launch.hil", "--duration", str(duration), "--fault-loss", "0.02",
                "--fault-duplicate", "0.05", "--fault-reorder", "0.05", "--fault-seed", "4",
                "--lockstep-resend", "0.01", "--run-dir", str(tmp_path), timeout=120)
     assert proc.returncode == 0, proc.stderr
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["link"]["faults"]["dropped"] > 0 and s["vehicle"]["link"]["faults"]["duplicated"] > 0
-    _, core, _ = run_in_process(SCENARIOS[0], ControllerSettings(lambda1=5.0), duration, 1e-3)
+    _, core, _ = cosim.run(cosim.tables_for("nominal", 1e-3, control={"lambda1": 5.0}), duration)
     expected = core.trace()
     with np.load(tmp_path / "autopilot_trace.npz") as got:
-        for name in ("t", "y", "psi", "e_y", "e_psi", "alpha_s", "alpha_b"):
+        for name in ("t", "y", "psi", "y_d", "psi_d", "e_y", "e_psi", "alpha_s_cmd", "alpha_b_cmd"):
             np.testing.assert_allclose(got[name], expected[name], rtol=1e-12, atol=1e-12, err_msg=name)
 
 

@@ -23,12 +23,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.config import ControllerSettings
 from autopilot.controllers.feedback_linearization import FeedbackLinearization
 from autopilot.core import Actuation, AutopilotCore
+from autopilot.launch import cosim
 from autopilot.loop import ControlLoop, LoopConfig
 from autopilot.reference import PAPER_REFERENCE
-from autopilot.study import SCENARIOS, run_in_process
 from autopilot.telemetry import Telemetry
 from link import messages as m
 from link.codec import PymavlinkCodec
@@ -290,9 +289,9 @@ def test_lockstep_run_under_fuzz_equals_the_undisturbed_loop(tmp_path, pair):
     assert ap_link["rejected"]["truncated"] > 0 and ap_link["rejected"]["oversize"] > 0 and ap_link["bad"] > 0
     # The tracking run: the same, step for step, as the in-process loop with nobody shouting.
     steps = round(duration / 1e-3)
-    _, core, _ = run_in_process(SCENARIOS[0], ControllerSettings(lambda1=5.0), duration, 1e-3)
+    _, core, _ = cosim.run(cosim.tables_for("nominal", 1e-3, control={"lambda1": 5.0}), duration)
     expected = core.trace()
     with np.load(tmp_path / "ap" / "autopilot_trace.npz") as got:
-        for name in ("t", "y", "psi", "e_y", "e_psi", "alpha_s", "alpha_b"):
+        for name in ("t", "y", "psi", "y_d", "psi_d", "e_y", "e_psi", "alpha_s_cmd", "alpha_b_cmd"):
             np.testing.assert_allclose(got[name], expected[name], rtol=1e-12, atol=1e-12, err_msg=name)
     assert summary["steps"] == steps and vehicle["accepted"] == {"commands": 2, "targets": steps}

@@ -29,7 +29,7 @@ def test_realtime_with_attitude_and_local_position_only(tmp_path, pair):
     assert states_answered(summary) == 400 and summary["steps"] >= 360
     assert summary["safety"]["resyncs"] == 0
     assert summary["time"]["period_s"] == pytest.approx(0.01, abs=1e-9)
-    assert summary["rms_e_y"] < 3e-3 and summary["rms_e_psi"] < 5e-3, summary
+    assert summary["e_y"]["steady"]["rms"] < 3e-3 and summary["e_psi"]["steady"]["rms"] < 5e-3, summary
     kinds = {m.get_type() for m in tlog_messages(tmp_path / "vehicle.tlog") if m.get_srcComponent() == 1}
     assert "ODOMETRY" not in kinds and {"ATTITUDE", "LOCAL_POSITION_NED"} <= kinds
 
@@ -40,7 +40,7 @@ def children(pid: int) -> list[int]:
 
 
 def start_hil(tmp_path):
-    hil = start("autopilot.hil", "--duration", "60", "--progress", "0.5", "--run-dir", str(tmp_path),
+    hil = start("autopilot.launch.hil", "--duration", "60", "--progress", "0.5", "--run-dir", str(tmp_path),
                 new_session=True)
     err = LineWatcher(hil)
     for _ in range(2):
@@ -51,7 +51,7 @@ def start_hil(tmp_path):
 def check_recordings(run_dir: Path) -> None:
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["steps"] > 0
-    assert rrd_row_counts(run_dir / "autopilot.rrd")["error/y"] == summary["steps"]
+    assert rrd_row_counts(run_dir / "autopilot.rrd")["e_y"] == summary["steps"]
     assert any(m.get_type() == "ODOMETRY" for m in tlog_messages(run_dir / "vehicle.tlog"))
 
 
@@ -75,7 +75,7 @@ def test_death_of_the_vehicle_stops_the_autopilot(tmp_path):
 def test_adaptive_run_records_estimates_truth_gains_and_lyapunov(tmp_path):
     from tests.procs import run
 
-    proc = run("autopilot.hil", "--controller", "fuzzy", "--drift", "0.3", "--drift-time", "1",
+    proc = run("autopilot.launch.hil", "--controller", "fuzzy", "--drift", "0.3", "--drift-time", "1",
                "--duration", "1", "--run-dir", str(tmp_path), timeout=120)
     assert proc.returncode == 0, proc.stderr
     counts = rrd_row_counts(tmp_path / "autopilot.rrd")

@@ -5,8 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from autopilot.config import ControllerSettings
-from autopilot.study import SCENARIOS, run_in_process
+from autopilot.launch import cosim
 from tests.procs import run
 from tests.recordings import rrd_row_counts, tlog_counts, tlog_messages
 
@@ -17,7 +16,8 @@ STEPS = round(DURATION / DT)
 @pytest.fixture(scope="module")
 def hil_run(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("hil")
-    proc = run("autopilot.hil", "--duration", str(DURATION), "--transient", "1", "--run-dir", str(run_dir),
+    proc = run("autopilot.launch.hil", "--duration", str(DURATION),
+               "--transient", "1", "--run-dir", str(run_dir),
                timeout=120)
     assert proc.returncode == 0, proc.stderr
     return run_dir, proc
@@ -29,22 +29,22 @@ def test_summary_printed_and_written(hil_run):
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["steps"] == STEPS
     assert summary["vehicle_steps"] == STEPS + 1
-    assert summary["peak_alpha_s_commanded"] == pytest.approx(86.61, abs=0.01)  # the t = 0 command
+    assert summary["alpha_s_cmd"]["all"]["peak"] == pytest.approx(86.61, abs=0.01)  # the t = 0 command
     assert summary["link"]["bad"] == 0 and summary["link"]["lost"] == 0
 
 
 def test_udp_run_equals_in_process_loop_step_for_step(hil_run):
     run_dir, _ = hil_run
-    rec, core, _ = run_in_process(SCENARIOS[0], ControllerSettings(lambda1=5.0), DURATION, DT)
+    rec, core, _ = cosim.run(cosim.tables_for("nominal", DT, control={"lambda1": 5.0}), DURATION)
     expected = core.trace()
     with np.load(run_dir / "autopilot_trace.npz") as got:
-        for name in ("t", "y", "psi", "e_y", "e_psi", "alpha_s", "alpha_b"):
+        for name in ("t", "y", "psi", "y_d", "psi_d", "e_y", "e_psi", "alpha_s_cmd", "alpha_b_cmd"):
             # Lockstep is deterministic and both sides use the same codec: bit-identical
             # up to floating-point tolerance (1e-12 relative).
             np.testing.assert_allclose(got[name], expected[name], rtol=1e-12, atol=1e-12, err_msg=name)
     truth = np.array(rec.states)
     with np.load(run_dir / "vehicle_trace.npz") as veh:
-        for i, name in enumerate(("t", "x_n", "y_e", "psi", "v", "r")):
+        for i, name in enumerate(("t", "x", "y", "psi", "v", "r")):
             # Row 0 is the initial state; row k + 1 the state after step k.
             np.testing.assert_allclose(veh[name][1:], truth[:, i], rtol=1e-12, atol=1e-12, err_msg=name)
 
@@ -52,12 +52,11 @@ def test_udp_run_equals_in_process_loop_step_for_step(hil_run):
 def test_recording_holds_expected_entities_and_counts(hil_run):
     run_dir, _ = hil_run
     counts = rrd_row_counts(run_dir / "autopilot.rrd")
-    for name in ("error/y", "error/psi", "state/y", "reference/y", "state/psi", "reference/psi",
-                 "rudder/stern/commanded", "rudder/bow/commanded"):
+    for name in ("e_y", "e_psi", "y", "y_d", "psi", "psi_d", "alpha_s_cmd", "alpha_b_cmd"):
         assert counts[name] == STEPS, name
     # ACTUATOR_OUTPUT_STATUS at 50 Hz of model time: k = 0, 20, ..., 2000 (the last may
     # arrive after the loop has stopped listening).
-    assert counts["rudder/stern/actual"] in (STEPS // 20, STEPS // 20 + 1)
+    assert counts["alpha_s"] in (STEPS // 20, STEPS // 20 + 1) and counts["alpha_b"] == counts["alpha_s"]
     assert counts["map/actual"] > 0 and counts["map/desired"] > 0
 
 

@@ -50,8 +50,8 @@ def test_realtime_failsafe_puts_rudders_neutral(tmp_path, pair):
     after = outputs_after_failsafe(tmp_path / "vehicle.tlog")
     assert after and all(m.actuator[0] == 0.0 and m.actuator[1] == 0.0 for m in after)
     # The autopilot was stopped by SIGTERM: its recording and summary are complete.
-    assert rrd_row_counts(p.ap_dir / "autopilot.rrd")["error/y"] > 0
-    assert p.summary()["steps"] == rrd_row_counts(p.ap_dir / "autopilot.rrd")["error/y"]
+    assert rrd_row_counts(p.ap_dir / "autopilot.rrd")["e_y"] > 0
+    assert p.summary()["steps"] == rrd_row_counts(p.ap_dir / "autopilot.rrd")["e_y"]
 
 
 def test_lockstep_vehicle_exits_with_clear_error_when_autopilot_killed(tmp_path, pair):
@@ -73,6 +73,6 @@ def test_autopilot_reports_a_silent_vehicle(tmp_path, sig, pair):
     p.sim.wait(timeout=10)
     assert p.ap.wait(timeout=30) == 3
     assert "auv-autopilot: error: no telemetry from the vehicle for 1 s" in p.ap_err.rest()
-    assert rrd_row_counts(p.ap_dir / "autopilot.rrd")["error/y"] > 0
+    assert rrd_row_counts(p.ap_dir / "autopilot.rrd")["e_y"] > 0
     assert p.summary()["steps"] > 0
     assert len(tlog_messages(tmp_path / "vehicle.tlog")) > 0

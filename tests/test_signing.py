@@ -210,18 +210,20 @@ def test_signed_run_refuses_unsigned_forged_and_replayed_commands(tmp_path, pair
     vehicle = json.loads((tmp_path / "vehicle.json").read_text())
     refused = vehicle["refused"]
     summary = json.loads((tmp_path / "ap" / "summary.json").read_text())
+    e_y = summary["e_y"]["steady"]
     print(f"\nsigning: injected 25 unsigned, 25 wrongly signed, 26 replayed; refused {refused['unsigned']}, "
           f"{refused['bad_signature']}, {refused['replay']}; accepted "
           f"{76 - refused['unsigned'] - refused['bad_signature'] - refused['replay']}; controller run: "
-          f"{summary['steps']} steps, RMS e_y {summary['rms_e_y']:.4g} m, peak {summary['peak_e_y']:.4g} m")
+          f"{summary['steps']} steps, RMS e_y {e_y['rms']:.4g} m, peak {e_y['peak']:.4g} m")
     # Every injected frame is counted in its class: accepted = injected - refused = 0.
     assert (refused["unsigned"], refused["bad_signature"], refused["replay"]) == (25, 25, 26)
     assert vehicle["sys_status"]["errors_count"][0] == 76
     assert vehicle["accepted"]["commands"] == 2  # the controller's arm and disarm, nothing else
     assert refused["not_controller"] == refused["disarmed"] == 0
     tr, ap_tr = p.vehicle_trace(), p.autopilot_trace()
-    for rudder in ("alpha_s", "alpha_b"):  # only the controller's own commands were applied
-        assert applied_only_from(tr[rudder], ap_tr[rudder]), rudder
+    for actual, commanded in (("alpha_s", "alpha_s_cmd"), ("alpha_b", "alpha_b_cmd")):
+        # only the controller's own commands were applied
+        assert applied_only_from(tr[actual], ap_tr[commanded]), actual
     assert np.all(np.isfinite(tr["psi"]))
     assert "refused" in p.sim_err.rest()
     msgs = tlog_messages(tmp_path / "vehicle.tlog")
@@ -230,7 +232,7 @@ def test_signed_run_refuses_unsigned_forged_and_replayed_commands(tmp_path, pair
     assert any("wrongly signed" in t for t in texts) and any("replayed" in t for t in texts)
     # The signed controller's run: complete, and its usual real-time error at 100 Hz.
     assert summary["steps"] > 350 and summary["t_end_s"] > duration - 0.025
-    assert summary["rms_e_y"] < 0.03 and summary["peak_e_y"] < 0.1, summary
+    assert e_y["rms"] < 0.03 and e_y["peak"] < 0.1, summary
     assert summary["link"]["signing"] and summary["link"]["rejected"]["unsigned"] == 0
     status = [x for x in msgs if x.get_type() == "SYS_STATUS"]
     assert status[-1].errors_count1 == 76  # the counter in the vehicle's telemetry
@@ -239,7 +241,8 @@ def test_signed_run_refuses_unsigned_forged_and_replayed_commands(tmp_path, pair
 
 
 def test_hil_signing_flag_signs_both_sides_with_a_fresh_key(tmp_path):
-    proc = run("autopilot.hil", "--duration", "0.5", "--signing", "--run-dir", str(tmp_path), timeout=120)
+    proc = run("autopilot.launch.hil", "--duration", "0.5", "--signing", "--run-dir", str(tmp_path),
+               timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert stat.S_IMODE(os.stat(tmp_path / "signing.key").st_mode) == 0o600
     key = read_key(tmp_path / "signing.key")

@@ -50,7 +50,7 @@ def assert_tlog_whole(path: Path) -> int:
 def assert_autopilot_outputs_complete(run_dir: Path) -> dict:
     summary = json.loads((run_dir / "summary.json").read_text())
     counts = rrd_row_counts(run_dir / "autopilot.rrd")
-    assert summary["steps"] > 0 and counts["error/y"] == summary["steps"] == counts["rudder/bow/commanded"]
+    assert summary["steps"] > 0 and counts["e_y"] == summary["steps"] == counts["alpha_b_cmd"]
     with np.load(run_dir / "autopilot_trace.npz") as tr:
         assert tr["t"].size == summary["steps"]
     return summary
@@ -65,7 +65,7 @@ def assert_vehicle_outputs_complete(run_dir: Path, tlog: Path, summary: Path) ->
 
 def start_hil(run_dir: Path) -> tuple[subprocess.Popen, LineWatcher]:
     """auv-hil in a session of its own, so a signal to its group reaches its children, not pytest."""
-    proc = subprocess.Popen(program("autopilot.hil", "--mode", "realtime", "--duration", "30",
+    proc = subprocess.Popen(program("autopilot.launch.hil", "--mode", "realtime", "--duration", "30",
                                     "--progress", "0.5", "--run-dir", str(run_dir)),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO,
                             start_new_session=True)

@@ -6,15 +6,16 @@ import numpy as np
 import pytest
 
 from autopilot.controllers.adaptive import b_inv_det, nominal_parameters
-from autopilot.study import CASES, SCENARIOS, evaluate, evaluate_udp
+from autopilot.launch.study import CASES, evaluate, evaluate_udp
 from link.coefficients import PAPER
+from link.description import SCENARIOS
 from tests.procs import one_line_error, run
 
 ADAPTIVE_CASES = [c for c in CASES if c.settings.controller != "feedback_linearization"]
 NOMINAL_DET = b_inv_det(nominal_parameters(PAPER))  # p1 p8 - p4 p5 at the paper's coefficients, u = 1
 
 
-@pytest.mark.parametrize("scenario", SCENARIOS, ids=lambda s: s.name)
+@pytest.mark.parametrize("scenario", SCENARIOS.values(), ids=lambda s: s.name)
 @pytest.mark.parametrize("case", ADAPTIVE_CASES, ids=lambda c: c.label)
 def test_estimates_stay_in_the_box_and_finite(scenario, case):
     r = evaluate(scenario, case, duration=2.0, dt=1e-3)
@@ -30,12 +31,12 @@ def test_estimates_stay_in_the_box_and_finite(scenario, case):
 
 
 def test_udp_run_gives_the_same_numbers_as_in_process():
-    scenario = next(s for s in SCENARIOS if s.name == "drift")
+    scenario = SCENARIOS["drift"]
     case = next(c for c in CASES if c.label == "adaptive")
     udp = evaluate_udp(scenario, case, duration=2.0, dt=1e-3)["metrics"]
     mem = evaluate(scenario, case, duration=2.0, dt=1e-3)["metrics"]
     mem.pop("param_error_final")
-    for key in ("e_y", "e_psi", "stern", "bow"):
+    for key in ("e_y", "e_psi", "alpha_s", "alpha_b", "alpha_s_cmd", "alpha_b_cmd"):
         for name, value in udp[key].items():
             expected = mem[key][name]
             if isinstance(value, dict):
@@ -47,7 +48,7 @@ def test_udp_run_gives_the_same_numbers_as_in_process():
 
 
 def test_compare_command_writes_table_json_and_plots(tmp_path):
-    proc = run("autopilot.study", "--duration", "0.5", "--scenarios", "nominal", "realistic",
+    proc = run("autopilot.launch.study", "--duration", "0.5", "--scenarios", "nominal", "realistic",
                "--cases", "0", "2", "--out", str(tmp_path), timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "nominal    FL l=5" in proc.stdout and "realistic  adaptive" in proc.stdout
@@ -60,6 +61,6 @@ def test_compare_command_writes_table_json_and_plots(tmp_path):
 
 
 def test_bad_arguments_refused():
-    proc = run("autopilot.study", "--duration", "0", timeout=60)
+    proc = run("autopilot.launch.study", "--duration", "0", timeout=60)
     assert proc.returncode == 2
     assert "at least ten control periods" in one_line_error(proc.stderr, "auv-compare")

@@ -62,13 +62,13 @@ def ns(t: float) -> int:
 
 @pytest.fixture
 def mixed_run(tmp_path: Path) -> tuple[Path, dict[str, int]]:
-    """2500 error/y at 100 Hz, 37 stern rudder samples at 1/0.27 Hz, a 120-point path and an event."""
+    """2500 e_y at 100 Hz, 37 actual stern rudder samples at 1/0.27 Hz, a 120-point path and an event."""
     path = tmp_path / "runs" / "mixed.rrd"  # the runs/ directory does not exist yet
     with Telemetry(path, recording_name="mixed") as tel:
         for k in range(2500):
-            tel.scalars(k * 0.01, {"error/y": math.sin(0.01 * k)})
+            tel.scalars(k * 0.01, {"e_y": math.sin(0.01 * k)})
         for k in range(37):
-            tel.scalar(k * 0.27, "rudder/stern/actual", 0.1 * k - 1.0)
+            tel.scalar(k * 0.27, "alpha_s", 0.1 * k - 1.0)
         for k in range(120):
             tel.path_point(0.1 * k, "map/actual", north=float(k), east=0.5 * k)
         tel.event(3.3, "failsafe: link lost", level="WARN")
@@ -79,14 +79,14 @@ def mixed_run(tmp_path: Path) -> tuple[Path, dict[str, int]]:
 def test_round_trip_counts(mixed_run: tuple[Path, dict[str, int]]) -> None:
     path, counts = mixed_run
     tables = read_temporal(path)
-    expected = {"error/y": 2500, "rudder/stern/actual": 37, "map/actual": 120, EVENTS_ENTITY: 1}
+    expected = {"e_y": 2500, "alpha_s": 37, "map/actual": 120, EVENTS_ENTITY: 1}
     assert counts == expected
     assert {f"/{name}": n for name, n in expected.items()} == {e: t.num_rows for e, t in tables.items()}
 
 
 def test_round_trip_scalar_values_and_times(mixed_run: tuple[Path, dict[str, int]]) -> None:
     tables = read_temporal(mixed_run[0])
-    error_y, rudder = tables["/error/y"], tables["/rudder/stern/actual"]
+    error_y, rudder = tables["/e_y"], tables["/alpha_s"]
     # Scalars are stored as float64 and times as integer ns, so both round-trip exactly.
     assert scalar_values(error_y) == [math.sin(0.01 * k) for k in range(2500)]
     assert times_ns(error_y) == [ns(k * 0.01) for k in range(2500)]
@@ -118,7 +118,7 @@ def test_round_trip_event(mixed_run: tuple[Path, dict[str, int]]) -> None:
 def test_static_styling_and_blueprint_are_stored(mixed_run: tuple[Path, dict[str, int]]) -> None:
     path = mixed_run[0]
     static = read_static(path)
-    assert static["/error/y"]["SeriesLines:names"] == [["error/y"]]
+    assert static["/e_y"]["SeriesLines:names"] == [["e_y"]]
     assert "LineStrips2D:colors" in static["/map/actual"]
     blueprints = RrdReader(path).blueprints()
     assert [b.application_id for b in blueprints] == ["auv_autopilot"]
@@ -150,10 +150,10 @@ def test_flush_sends_without_closing(tmp_path: Path) -> None:
 def test_disabled_telemetry_counts_and_writes_nothing(tmp_path: Path) -> None:
     with Telemetry(None, batch_size=7) as tel:
         for k in range(20):
-            tel.scalars(0.01 * k, {"error/y": 1.0, "error/psi": 2.0})
+            tel.scalars(0.01 * k, {"e_y": 1.0, "e_psi": 2.0})
         tel.path_point(0.0, "map/actual", 1.0, 2.0)
         tel.event(0.0, "armed")
-    assert tel.counts() == {"error/y": 20, "error/psi": 20, "map/actual": 1, EVENTS_ENTITY: 1}
+    assert tel.counts() == {"e_y": 20, "e_psi": 20, "map/actual": 1, EVENTS_ENTITY: 1}
     assert list(tmp_path.iterdir()) == []
 
 
@@ -285,8 +285,8 @@ def test_file_and_live_viewer_at_once(tmp_path: Path) -> None:
         # The gRPC sink retries until the receiver listens; close() waits until the data is sent.
         with Telemetry(tmp_path / "file.rrd", connect_url=f"rerun+http://127.0.0.1:{port}/proxy") as tel:
             for k in range(1500):
-                tel.scalar(0.01 * k, "error/psi", float(k))
-        assert live_rows(live, "/error/psi", len(expected)) == expected
+                tel.scalar(0.01 * k, "e_psi", float(k))
+        assert live_rows(live, "/e_psi", len(expected)) == expected
     finally:
         receiver.send_signal(signal.SIGINT)
         try:  # it has saved what it got (checked above); on a busy machine its exit can take a while
@@ -294,4 +294,4 @@ def test_file_and_live_viewer_at_once(tmp_path: Path) -> None:
         except subprocess.TimeoutExpired:
             receiver.kill()
             receiver.wait(timeout=10)
-    assert scalar_values(read_temporal(tmp_path / "file.rrd")["/error/psi"]) == expected
+    assert scalar_values(read_temporal(tmp_path / "file.rrd")["/e_psi"]) == expected

@@ -34,7 +34,7 @@ def test_an_already_running_vehicle_is_controlled_for_exactly_duration(pair, ord
     s, tr = p.summary(), p.autopilot_trace()
     start = s["time"]["vehicle_time_at_run_start_s"]
     print(f"\n{order}, boot {boot:g} s: run started at vehicle time {start:.3f} s; {s['steps']} steps; "
-          f"RMS e_y {s['rms_e_y']:.3g} m, e_psi {s['rms_e_psi']:.3g} rad after 2 s")
+          f"RMS e_y {s['e_y']['steady']['rms']:.3g} m, e_psi {s['e_psi']['steady']['rms']:.3g} rad after 2 s")
     assert start >= boot
     # Exactly --duration of run time, counted from the first controlled state: the states at
     # 0, 0.01, ..., 3.99 (a few may be skipped as a backlog after a stall), and not the one at 4.
@@ -44,7 +44,7 @@ def test_an_already_running_vehicle_is_controlled_for_exactly_duration(pair, ord
     assert tr["y_d"][0] == 0.0
     # Tracking after the transient, as when the autopilot starts first (measured there:
     # 2.4e-3 m, 4.0e-3 rad at 100 Hz); the vehicle's drift before control decays as e^(-5t).
-    assert s["rms_e_y"] < 4e-3 and s["rms_e_psi"] < 6e-3, s
+    assert s["e_y"]["steady"]["rms"] < 4e-3 and s["e_psi"]["steady"]["rms"] < 6e-3, s
 
 
 @pytest.mark.parametrize(("period", "states"), [(0.02, 200), (0.1, 40)])
@@ -58,9 +58,9 @@ def test_a_slow_vehicle_is_no_string_of_telemetry_gaps(pair, period, states):
     s = p.summary()
     assert "telemetry gap" not in p.ap_err.rest()
     assert s["safety"]["resyncs"] == 0 and s["time"]["period_s"] == pytest.approx(period, abs=1e-12)
-    assert states_answered(s) == states and math.isfinite(s["rms_e_y"]), s
+    assert states_answered(s) == states and math.isfinite(s["e_y"]["steady"]["rms"]), s
     if period == 0.02:
-        assert s["rms_e_y"] < 0.02, s
+        assert s["e_y"]["steady"]["rms"] < 0.02, s
 
 
 def test_commands_go_to_the_vehicle_found(tmp_path, pair):

@@ -130,6 +130,13 @@ def kyp_matrices(lam: float, phi: float, form: FilterForm) -> tuple[np.ndarray, 
     return p_mat, q_mat
 
 
+# The paper's gains, section IV-C (eqs 47-48): the one place they are written.
+PAPER_LAMBDA1 = 10.0  # 1/s, sway outer loop (s + l1)^2
+PAPER_LAMBDA2 = 15.0  # 1/s, heading outer loop (s + l2)^2
+PAPER_PHI = 100.0  # s, filtered error Y = e + phi e' (eq 35), both channels
+PAPER_GAMMA = 0.002  # diag Gamma of eq (44), every parameter
+
+
 @dataclass(frozen=True, slots=True)
 class Design:
     """The gains of eqs (21)-(22), (35) and (44); validated (SPR) on construction.
@@ -138,10 +145,10 @@ class Design:
     lambda1 = 10, lambda2 = 15, in the admissible form Y = e + phi e'.
     """
 
-    lambda1: float = 10.0  # 1/s, sway outer loop (s + l1)^2
-    lambda2: float = 15.0  # 1/s, heading outer loop (s + l2)^2
-    phi1: float = 100.0  # s for e + phi e' (1/s for e' + phi e), sway filter
-    phi2: float = 100.0  # heading filter, same units
+    lambda1: float = PAPER_LAMBDA1  # 1/s, sway outer loop (s + l1)^2
+    lambda2: float = PAPER_LAMBDA2  # 1/s, heading outer loop (s + l2)^2
+    phi1: float = PAPER_PHI  # s for e + phi e' (1/s for e' + phi e), sway filter
+    phi2: float = PAPER_PHI  # heading filter, same units
     form: FilterForm = FilterForm.E_PLUS_PHI_EDOT
 
     def __post_init__(self) -> None:
@@ -277,8 +284,9 @@ class AdaptiveComputedTorque:
 
     name = "adaptive"
 
-    def __init__(self, nominal: Coefficients, *, lambda1: float = 10.0, lambda2: float = 15.0,
-                 phi: float | Sequence[float] = 100.0, gamma: float | Sequence[float] = 0.002,
+    def __init__(self, nominal: Coefficients, *, lambda1: float = PAPER_LAMBDA1,
+                 lambda2: float = PAPER_LAMBDA2, phi: float | Sequence[float] = PAPER_PHI,
+                 gamma: float | Sequence[float] = PAPER_GAMMA,
                  form: FilterForm = FilterForm.E_PLUS_PHI_EDOT, u: float = 1.0,
                  p_hat0: Sequence[float] | None = None, box: ParameterBox | None = None,
                  det_margin: float = 0.05, rudder_limit: float | None = None,

@@ -8,6 +8,7 @@ from autopilot.controllers.base import Errors, GainError, Measurement, check_pos
 from autopilot.reference import ReferenceSample
 from link.coefficients import Coefficients
 
+PAPER_LAMBDA = 5.0  # 1/s, both channels: the paper's gain for this law (section IV-B)
 COS_PSI_MIN = 1e-3
 """|cos psi| floor: eq (17) divides by cos psi, singular at psi = +/-90 degrees."""
 
@@ -26,7 +27,7 @@ class FeedbackLinearization:
 
     name = "feedback_linearization"
 
-    def __init__(self, nominal: Coefficients, lambda1: float = 5.0, lambda2: float | None = None,
+    def __init__(self, nominal: Coefficients, lambda1: float = PAPER_LAMBDA, lambda2: float | None = None,
                  u: float = 1.0) -> None:
         self.lambda1 = check_positive("lambda1", lambda1)
         self.lambda2 = check_positive("lambda2", lambda1 if lambda2 is None else lambda2)

@@ -16,6 +16,7 @@ import dataclasses
 
 import numpy as np
 
+from autopilot import metrics
 from autopilot.config import ControllerSettings, build_controller
 from autopilot.core import Actuation, AutopilotCore, measurement_from_odometry
 from autopilot.estimation import AccelerationEstimator
@@ -45,10 +46,9 @@ def run(mode: str, tau: float, duration: float, dt: float) -> dict[str, float]:
         cmd = vehicle.decode(autopilot.encode(act.command(stamp_us(plant.k, dt), *alpha)))[0].msg
         plant.step(rudders_from_controls(cmd.controls, 1000.0))
     tr = core.trace()
-    steady = tr["t"] >= duration / 2
+    steady = metrics.steady_window(tr["t"], duration / 2)
     e_y, e_psi = np.array(err_ydd), np.array(err_psidd)
-    return {"rms_e_y": float(np.sqrt(np.mean(tr["e_y"][steady] ** 2))),
-            "rms_e_psi": float(np.sqrt(np.mean(tr["e_psi"][steady] ** 2))),
+    return {"e_y": metrics.rms(tr["e_y"][steady]), "e_psi": metrics.rms(tr["e_psi"][steady]),
             "ydd_err_rms": float(np.sqrt(np.mean(e_y[len(e_y) // 2:] ** 2))),
             "psidd_err_rms": float(np.sqrt(np.mean(e_psi[len(e_psi) // 2:] ** 2)))}
 
@@ -64,7 +64,7 @@ def main() -> None:
                              ("estimated, tau = 5 ms", "estimated", 5e-3),
                              ("exact (in process only)", "exact", 0.0)):
         r = run(mode, tau, args.duration, args.dt)
-        print(f"{label:28s} {r['rms_e_y']:10.3g} {r['rms_e_psi']:10.3g} {r['ydd_err_rms']:10.3g}"
+        print(f"{label:28s} {r['e_y']:10.3g} {r['e_psi']:10.3g} {r['ydd_err_rms']:10.3g}"
               f" {r['psidd_err_rms']:10.3g}")
 
 

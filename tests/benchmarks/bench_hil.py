@@ -57,7 +57,7 @@ def hil_rate(duration: float, runs: int) -> float:
     rates = []
     for _ in range(runs):
         with tempfile.TemporaryDirectory() as d:
-            subprocess.run([sys.executable, "-m", "autopilot.hil", "--duration", str(duration),
+            subprocess.run([sys.executable, "-m", "autopilot.launch.hil", "--duration", str(duration),
                             "--run-dir", d], check=True, capture_output=True, timeout=600)
             rates.append(json.loads((Path(d) / "summary.json").read_text())["steps_per_s"])
     return statistics.median(rates)
@@ -140,9 +140,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as d:
         tel = Telemetry(Path(d) / "bench.rrd")
         tlog = TlogWriter(Path(d) / "bench.tlog")
-        values = {"state/y": 0.1, "state/psi": 0.2, "reference/y": 0.1, "reference/psi": 0.2,
-                  "error/y": 0.0, "error/psi": 0.0, "rudder/stern/commanded": 1.0,
-                  "rudder/bow/commanded": 2.0, "mu": 0.0, "nu": 0.0}
+        values = {"y": 0.1, "psi": 0.2, "y_d": 0.1, "psi_d": 0.2, "e_y": 0.0, "e_psi": 0.0,
+                  "alpha_s_cmd": 1.0, "alpha_b_cmd": 2.0, "mu": 0.0, "nu": 0.0}
 
         def logging_step(i: int) -> None:
             tel.scalars(i * 1e-3, values)

@@ -21,11 +21,11 @@ import rerun as rr
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # so the script runs without installing
 
 from autopilot.telemetry import TIMELINE, Telemetry
+from link import signals as sig
 
 SIGNALS = (
-    *(f"error/{s}" for s in ("y", "psi")),
-    *(f"{role}/{s}" for role in ("reference", "state") for s in ("y", "psi")),
-    *(f"rudder/{r}/{k}" for r in ("stern", "bow") for k in ("commanded", "actual")),
+    sig.E_Y, sig.E_PSI, sig.Y_D, sig.PSI_D, sig.Y, sig.PSI,
+    sig.ALPHA_S_CMD, sig.ALPHA_B_CMD, sig.ALPHA_S, sig.ALPHA_B,
     *(f"link/{s}" for s in ("rate_hz", "step_latency_ms", "lost")),
     *(f"p_hat/{i}" for i in range(1, 9)),
     *(f"gamma/{s}" for s in ("y", "psi")),

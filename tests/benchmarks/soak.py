@@ -78,7 +78,7 @@ def main() -> int:
     args = ap.parse_args()
     duration = args.model_hours * 3600.0
     run_dir = args.run_dir or Path(tempfile.mkdtemp(prefix="soak-"))
-    cmd = [sys.executable, "-m", "autopilot.hil", "--mode", "realtime", "--speed", str(args.speed),
+    cmd = [sys.executable, "-m", "autopilot.launch.hil", "--mode", "realtime", "--speed", str(args.speed),
            "--dt", str(args.dt), "--duration", str(duration), "--progress", str(args.speed),
            "--run-dir", str(run_dir), "--timeout", str(duration / args.speed * 2 + 120)]
     if args.no_recording:
@@ -149,16 +149,17 @@ def main() -> int:
         problems.append(f"the vehicle restarted its clock {vehicle['clock_reanchors']} times (stalls)")
     if vehicle.get("failsafes", 0) or summary.get("safety", {}).get("holds", 0):
         problems.append("a failsafe or a telemetry hold happened")
+    steady_rms = summary.get("e_y", {}).get("steady", {}).get("rms")
     report = {"model_s": summary.get("t_end_s"), "wall_s": round(wall, 1), "speed": args.speed, "dt": args.dt,
               "vehicle_steps": steps, "overall_rate": round(overall, 4), "max_window_drift": round(drift, 4),
-              "memory": growth, "samples": samples, "rms_e_y": summary.get("rms_e_y"),
+              "memory": growth, "samples": samples, "e_y_steady_rms": steady_rms,
               "p99_step_ms": summary.get("link", {}).get("p99_step_ms"),
               "clock_reanchors": vehicle.get("clock_reanchors"), "problems": problems}
     (run_dir / "soak.json").write_text(json.dumps(report, indent=2))
     print(f"soak: {report['model_s']} s of model time in {wall:.0f} s of wall time: overall rate "
           f"{overall:.3f} (asked {args.speed:g}), worst window off by {100 * drift:.2f} % "
           f"(bound {100 * RATE_TOLERANCE:g} %); memory growth {growth}; "
-          f"steady RMS e_y {summary.get('rms_e_y')}; "
+          f"steady RMS e_y {steady_rms}; "
           f"p99 step interval {report['p99_step_ms']} ms; clock restarts {vehicle.get('clock_reanchors')}")
     print("soak: " + ("bounds hold" if not problems else "BOUNDS FAILED: " + "; ".join(problems)))
     return 0 if not problems else 1

@@ -12,115 +12,100 @@ import contextlib
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from autopilot.cli import add_controller_args, settings_from
+from autopilot import config as autopilot_config
 from autopilot.summary import format_summary, write_summary
-from link.cli import EXIT_LINK, EXIT_OK, Interrupted, OneLineParser, run_main
+from link.cli import EXIT_LINK, EXIT_OK, Interrupted, OneLineParser, Stop, run_main
 from link.clock import WALL
-from link.faults import FAULT_FLAGS, add_fault_args
+from link.description import add_preset_arguments, layered
+from link.options import Options, Table
 from link.signing import write_key
+from link.transport import free_udp_port
+from plant_sim import config as vehicle_config
+from plant_sim.vehicle import Mode
 
 STOP_GRACE_S = 5.0  # wall s a child has to finish its recordings after SIGTERM
-
-SIM_FLAGS = ("mode", "speed", "dt", "substeps", "rudders", "rudder_limit", "rudder_rate", "rudder_lag",
-             "current_speed", "current_direction", "current_sigma", "current_max", "seed", "drift",
-             "drift_time",
-             "telemetry", "lockstep_timeout", "lockstep_resend", "failsafe_timeout", *FAULT_FLAGS)
-AUTOPILOT_FLAGS = ("config", "controller", "lambda1", "lambda2", "phi", "gamma", "filter_form", "rule_base",
-                   "nominal_scale", "accel_tau", "reference", "full_scale", "duration", "dt", "transient",
-                   "progress", "hold_timeout", *FAULT_FLAGS)
+# The vehicle's options this launcher sets itself: the run's length is the autopilot's.
+LAUNCHER_SET = frozenset({"vehicle.duration", "vehicle.until_disarmed"})
+# Both sides' options, each declared once by its own configuration types; a flag both take
+# (--dt, --full-scale, --fault-loss, --wait-timeout ...) is given once and goes to both.
+VEHICLE = vehicle_config.OPTIONS.without(LAUNCHER_SET)
+AUTOPILOT = autopilot_config.OPTIONS
+BOTH = Options(*VEHICLE.sections, *AUTOPILOT.sections, without=LAUNCHER_SET)
 
 
 def parser() -> argparse.ArgumentParser:
     p = OneLineParser(prog="auv-hil", description=__doc__)
-    add_controller_args(p)
-    p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
-    p.add_argument("--speed", type=float, default=1.0, help="realtime: model s per wall s")
-    p.add_argument("--substeps", type=int, default=1)
-    p.add_argument("--rudders", choices=("paper", "realistic"), default="paper")
-    p.add_argument("--rudder-limit", type=float)
-    p.add_argument("--rudder-rate", type=float)
-    p.add_argument("--rudder-lag", type=float)
-    p.add_argument("--drag", action="store_true")
-    p.add_argument("--current-speed", type=float)
-    p.add_argument("--current-direction", type=float)
-    p.add_argument("--current-sigma", type=float)
-    p.add_argument("--current-max", type=float)
-    p.add_argument("--seed", type=int)
-    p.add_argument("--drift", type=float)
-    p.add_argument("--drift-time", type=float)
-    p.add_argument("--telemetry", choices=("odometry", "ardupilot"))
-    p.add_argument("--lockstep-timeout", type=float)
-    p.add_argument("--failsafe-timeout", type=float)
-    p.add_argument("--lockstep-resend", type=float, help="vehicle: wall s before it says a state again")
-    p.add_argument("--hold-timeout", type=float, help="autopilot: wall s without telemetry before neutral")
-    p.add_argument("--signing", action="store_true",
+    g = p.add_argument_group("launcher")
+    g.add_argument("--signing", action="store_true",
                    help="sign both sides with a fresh key (run dir/signing.key, mode 0600)")
-    add_fault_args(p)
-    p.add_argument("--run-dir", type=Path, default=None, help="default: logs/<date-time>-<pid>")
-    p.add_argument("--viewer", action="store_true", help="also stream to a spawned rerun viewer")
-    p.add_argument("--no-recording", action="store_true")
-    p.add_argument("--timeout", type=float, default=900.0, help="wall s for the whole run")
-    p.add_argument("--progress", type=float, help="the autopilot logs the model time every this many s")
+    g.add_argument("--run-dir", type=Path, default=None, help="default: logs/<date-time>-<pid>")
+    g.add_argument("--viewer", action="store_true", help="also stream to a spawned rerun viewer")
+    g.add_argument("--no-recording", action="store_true", help="no .rrd (summary and traces still written)")
+    g.add_argument("--timeout", type=float, default=900.0, help="wall s for the whole run (default: 900)")
+    add_preset_arguments(p)
+    BOTH.add_to(p)
     return p
 
 
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+@dataclass(frozen=True, slots=True)
+class Plan:
+    """Each side's tables and settings, checked here before any process starts."""
+
+    vehicle_tables: dict[str, Table]
+    autopilot_tables: dict[str, Table]
+    vehicle: vehicle_config.Settings
+    autopilot: autopilot_config.Settings
 
 
-def forward(args: argparse.Namespace, names: tuple[str, ...]) -> list[str]:
-    out: list[str] = []
-    for name in names:
-        value = getattr(args, name)
-        if value is not None:
-            out += [f"--{name.replace('_', '-')}", str(value)]
-    return out
-
-
-def commands(args: argparse.Namespace, run_dir: Path, port: int) -> tuple[list[str], list[str]]:
+def plan(args: argparse.Namespace) -> Plan:
+    tables = layered(BOTH, args)
+    mine = {s.name for s in VEHICLE.sections}
+    sim = {k: v for k, v in tables.items() if k in mine}
+    ap = {k: v for k, v in tables.items() if k in {s.name for s in AUTOPILOT.sections}}
+    autopilot = autopilot_config.Settings.from_tables(ap)
+    autopilot.core()  # the laws check their gains (SPR, positive) when built
     # Lockstep: the vehicle's time is the run's, so it stops at the same duration. Real time:
     # the autopilot's run starts when it first controls, later than the vehicle's; the vehicle
     # runs until the autopilot disarms it at the end, as a launcher's vehicle should.
-    until = ["--duration", str(args.duration)] if args.mode == "lockstep" else ["--until-disarmed"]
+    vehicle_table = dict(sim.get("vehicle", {}))
+    lockstep = vehicle_config.Settings.from_tables(sim).vehicle.mode is Mode.LOCKSTEP
+    vehicle_table.update({"duration": autopilot.loop.duration} if lockstep else {"until_disarmed": True})
+    sim = {**sim, "vehicle": vehicle_table}
+    return Plan(sim, ap, vehicle_config.Settings.from_tables(sim), autopilot)
+
+
+def commands(args: argparse.Namespace, p: Plan, run_dir: Path, port: int) -> tuple[list[str], list[str]]:
     sim = [sys.executable, "-m", "plant_sim", "--connect", f"udpout:127.0.0.1:{port}",
-           *until, "--tlog", str(run_dir / "vehicle.tlog"),
-           "--trace", str(run_dir / "vehicle_trace.npz"), "--summary", str(run_dir / "vehicle_summary.json"),
-           *forward(args, SIM_FLAGS)]
-    if args.drag:
-        sim.append("--drag")
-    if args.rudders == "realistic" and args.full_scale == 1000.0:
-        args.full_scale = 0.4  # the realistic rudders' range is their wire full scale
-    sim += ["--full-scale", str(args.full_scale)]
+           "--tlog", str(run_dir / "vehicle.tlog"), "--trace", str(run_dir / "vehicle_trace.npz"),
+           "--summary", str(run_dir / "vehicle_summary.json"),
+           *vehicle_config.OPTIONS.argv(p.vehicle_tables)]
     ap = [sys.executable, "-m", "autopilot", "--connect", f"udpin:127.0.0.1:{port}",
-          "--run-dir", str(run_dir), *forward(args, AUTOPILOT_FLAGS)]
+          "--run-dir", str(run_dir), *AUTOPILOT.argv(p.autopilot_tables)]
     if args.viewer:
         ap.append("--viewer")
     if args.no_recording:
         ap.append("--no-recording")
-    if settings_from(args).needs_accelerations:  # an adaptive law, named by flag or --config
+    if p.autopilot.control.needs_accelerations:  # an adaptive law: draw the true parameters beside
         ap += ["--truth", str(run_dir / "truth.json")]
     return sim, ap
 
 
-def write_truth(args: argparse.Namespace, run_dir: Path) -> None:
+def write_truth(p: Plan, run_dir: Path) -> None:
     """The plant's true p_1..p_8 over time (drift included), for the recording only."""
     from autopilot.controllers.adaptive import nominal_parameters
-    from link.coefficients import PAPER
-    from plant_sim.params import Drift
 
-    drift = Drift(delta=args.drift or 0.0, ramp_time=args.drift_time or 10.0)
-    times = [0.1 * k for k in range(int(args.duration * 10) + 1)]
-    rows = [nominal_parameters(PAPER.scaled(drift.factor(t)) if drift.delta else PAPER) for t in times]
+    plant = p.vehicle.plant
+    times = [0.1 * k for k in range(int(p.autopilot.loop.duration * 10) + 1)]
+    rows = [nominal_parameters(plant.coefficients.scaled(plant.drift.factor(t)) if plant.drift.delta
+                               else plant.coefficients) for t in times]
     truth = {"t": times, **{f"p_true/{i + 1}": [r[i] for r in rows] for i in range(len(rows[0]))}}
     (run_dir / "truth.json").write_text(json.dumps(truth))
 
@@ -168,27 +153,20 @@ class Pair:
         self.out.close()
 
 
-def check_configuration(sim: list[str], args: argparse.Namespace) -> None:
-    """Refuse a bad configuration before any process starts, in one line."""
-    from autopilot.cli import build_core
-
-    build_core(args)
-    proc = subprocess.run([*sim, "--check"], capture_output=True, text=True, timeout=60)
-    if proc.returncode != 0:
-        line = (proc.stderr.strip().splitlines() or ["bad vehicle configuration"])[-1]
-        raise ValueError(line.removeprefix("auv-sim: error: "))
-
-
 def add_vehicle_truth(run_dir: Path) -> dict:
-    """Actual rudder peaks from the vehicle's own trace, merged into summary.json."""
+    """Actual rudder peaks from the vehicle's own trace, merged into summary.json:
+    summary["alpha_s"] = {"all": {"peak": rad}}, the same for alpha_b (names of link.signals)."""
+    from autopilot import metrics
+    from link import signals as sig
+
     path = run_dir / "summary.json"
     summary = json.loads(path.read_text())
     trace_path = run_dir / "vehicle_trace.npz"
     if trace_path.exists():
         with np.load(trace_path) as tr:
-            summary["peak_alpha_s_actual"] = float(np.max(np.abs(tr["alpha_s"]))) if tr["t"].size else 0.0
-            summary["peak_alpha_b_actual"] = float(np.max(np.abs(tr["alpha_b"]))) if tr["t"].size else 0.0
-            summary["vehicle_steps"] = int(tr["t"].size)
+            for name in (sig.ALPHA_S, sig.ALPHA_B):
+                summary[name] = {"all": {"peak": metrics.peak(tr[name])}}
+            summary["vehicle_steps"] = int(tr[sig.T].size)
     vehicle_path = run_dir / "vehicle_summary.json"
     if vehicle_path.exists():
         summary["vehicle"] = json.loads(vehicle_path.read_text())
@@ -199,10 +177,10 @@ def add_vehicle_truth(run_dir: Path) -> dict:
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
 
-    def body() -> int:
+    def body(_stop: Stop) -> int:
+        p = plan(args)  # a bad configuration is refused here, in one line, before any process starts
         run_dir = args.run_dir or Path("logs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
-        sim, ap = commands(args, run_dir, free_udp_port())
-        check_configuration(sim, args)
+        sim, ap = commands(args, p, run_dir, free_udp_port())
         run_dir.mkdir(parents=True, exist_ok=True)
         if args.signing:
             key = run_dir / "signing.key"
@@ -211,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
             sim += ["--signing-key", str(key)]
             ap += ["--signing-key", str(key)]
         if "--truth" in ap:
-            write_truth(args, run_dir)
+            write_truth(p, run_dir)
         pair = Pair(sim, ap, run_dir)
         try:
             codes = pair.wait(args.timeout)

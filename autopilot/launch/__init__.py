@@ -1,0 +1,6 @@
+"""Launchers: the commands that start or join both sides (auv-hil, auv-compare) and the
+in-process co-simulation they, the tests and the benchmarks share (cosim).
+
+Only these modules may see the simulator, through its public modules (plant_sim.config,
+plant_sim.plant, plant_sim.vehicle); the autopilot's own modules never do.
+"""

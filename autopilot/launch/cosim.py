@@ -1,0 +1,110 @@
+"""Both processes' steps in one process, joined by the wire codec: the co-simulation.
+
+Each step the vehicle's ODOMETRY is encoded and decoded by the same MAVLink 2 codec as the
+wire (float32 fields and all), the autopilot's core answers, and its command is encoded and
+decoded back, so a run equals a lockstep run over UDP step for step (tests/test_loopback.py).
+The configuration is the tables both commands read (link.options), so a scenario, a preset
+or a flag means here what it means there. The comparison study, the tests and the
+benchmarks all run their in-process loops through this module.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+from autopilot.config import Settings
+from autopilot.controllers.adaptive import AdaptiveComputedTorque
+from autopilot.controllers.base import Measurement
+from autopilot.core import TRACE_FIELDS, AutopilotCore, measurement_from_odometry
+from link import signals as sig
+from link.codec import PymavlinkCodec
+from link.description import SCENARIOS
+from link.options import Table, merge
+from plant_sim.config import plant_params
+from plant_sim.plant import Plant, PlantState
+from plant_sim.vehicle import odometry_of, rudders_from_controls, stamp_us
+
+DEPTH_M = 5.0  # the vehicle's default depth (VehicleConfig.depth): the same ODOMETRY bytes
+RECORDED = (sig.T, sig.E_Y, sig.E_PSI, sig.ALPHA_S_CMD, sig.ALPHA_B_CMD)  # from the autopilot's trace row
+COLUMN = {name: TRACE_FIELDS.index(name) for name in RECORDED}
+Measure = Callable[[Measurement, PlantState], Measurement]  # what the autopilot is given
+
+
+def tables_for(scenario: str | None = None, dt: float | None = None, **sections: Table) -> dict[str, Table]:
+    """A scenario's tables (link.description.SCENARIOS) under `sections`, with one control
+    period `dt` (model s) for both sides."""
+    base = SCENARIOS[scenario].tables if scenario else {}
+    period = {} if dt is None else {"plant": {"dt": dt}, "run": {"dt": dt}}
+    return merge(base, period, sections)
+
+
+@dataclass(slots=True)
+class Record:
+    """Per-step series of a run, by the names of link.signals (commanded from the controller,
+    actual from the plant)."""
+
+    t: list[float] = field(default_factory=list)
+    e_y: list[float] = field(default_factory=list)
+    e_psi: list[float] = field(default_factory=list)
+    alpha_s_cmd: list[float] = field(default_factory=list)
+    alpha_b_cmd: list[float] = field(default_factory=list)
+    alpha_s: list[float] = field(default_factory=list)
+    alpha_b: list[float] = field(default_factory=list)
+    p_hat: list[tuple[float, ...]] = field(default_factory=list)  # adaptive laws only
+    states: list[tuple[float, ...]] = field(default_factory=list)  # (t, x, y, psi, v, r) after each step
+
+
+class CoSimulation:
+    """The autopilot (Settings of the tables) and the plant (their plant and rudders tables)."""
+
+    def __init__(self, tables: Mapping[str, Table], measure: Measure | None = None) -> None:
+        self.settings = Settings.from_tables(tables)
+        self.core: AutopilotCore = self.settings.core()
+        self.plant = Plant(plant_params(tables))
+        self.act = self.settings.actuation()
+        self.full_scale = self.plant.params.rudders.full_scale  # what the vehicle reads a control with
+        self.measure = measure
+        self._vehicle, self._autopilot = PymavlinkCodec(1, 1), PymavlinkCodec(1, 191)
+        self._estimates = isinstance(self.core.controller, AdaptiveComputedTorque)
+
+    def step(self) -> None:
+        plant, dt = self.plant, self.plant.params.dt
+        state = plant.state()
+        od = self._autopilot.decode(self._vehicle.encode(odometry_of(state, DEPTH_M)))[0].msg
+        meas = measurement_from_odometry(od)
+        if self.measure is not None:
+            meas = self.measure(meas, state)
+        alpha = self.core.step(meas)
+        cmd = self._vehicle.decode(self._autopilot.encode(self.act.command(stamp_us(plant.k, dt), *alpha)))[0]
+        applied = rudders_from_controls(cmd.msg.controls, self.full_scale)
+        assert applied is not None  # the controllers never command NaN (tested)
+        plant.step(applied)
+
+    def run(self, duration: float) -> Record:
+        """`duration` model s of steps, recorded."""
+        rec = Record()
+        for _ in range(round(duration / self.plant.params.dt)):
+            self.step()
+            self._record(rec)
+        return rec
+
+    def _record(self, rec: Record) -> None:
+        row = self.core.last
+        for name in RECORDED:
+            getattr(rec, name).append(row[COLUMN[name]])
+        plant = self.plant
+        rec.alpha_s.append(plant.rudders.angles[0])
+        rec.alpha_b.append(plant.rudders.angles[1])
+        x = plant.x
+        rec.states.append((plant.t, x[0], x[1], x[2], x[3], x[4]))
+        if self._estimates:
+            rec.p_hat.append(tuple(self.core.controller.p_hat))  # type: ignore[attr-defined]
+
+
+def run(tables: Mapping[str, Table], duration: float,
+        measure: Measure | None = None) -> tuple[Record, AutopilotCore, Plant]:
+    """A co-simulated run of `duration` model s: its record, the autopilot's core, the plant."""
+    sim = CoSimulation(tables, measure)
+    rec = sim.run(duration)
+    return rec, sim.core, sim.plant

@@ -1,0 +1,286 @@
+"""auv-compare: the comparison study of sections IV-B to IV-D, with numbers.
+
+Every controller case runs on every scenario from the paper's initial condition, seeded and
+deterministic. By default each run is an in-process co-simulation that passes every message
+through the same MAVLink 2 codec as the wire (so it equals a lockstep run over UDP step for
+step); `--udp` runs each case through `auv-hil` as two processes instead.
+
+This module is a launcher: like auv-hil, it knows the simulator's truth (to score the
+estimates). The controllers it runs never see it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from autopilot import metrics
+from autopilot.config import OPTIONS as AUTOPILOT
+from autopilot.config import ControllerSettings
+from autopilot.controllers.adaptive import AdaptiveComputedTorque, b_inv_det, nominal_parameters
+from autopilot.core import AutopilotCore
+from autopilot.launch import cosim
+from link import signals as sig
+from link.cli import EXIT_OK, OneLineParser, Stop, run_main
+from link.clock import WALL
+from link.description import RUDDERS, SCENARIOS, Scenario
+from link.options import Options, Table, merge
+from plant_sim.config import PLANT, plant_params
+
+BAND_Y = 0.05  # m, error band for "time to enter"
+BAND_PSI = 0.05  # rad
+STEADY_FRACTION = 0.5  # the steady window is the second half of a run (10-20 s of the paper's 20 s)
+VEHICLE = Options(PLANT, RUDDERS)  # the vehicle options a study takes, over every scenario's own
+
+
+@dataclass(frozen=True, slots=True)
+class Case:
+    """A controller of the study: its `control` table (keys of ControllerSettings)."""
+
+    label: str
+    control: Table
+
+    @property
+    def settings(self) -> ControllerSettings:
+        return ControllerSettings(**self.control)
+
+
+CASES = (
+    Case("FL l=5", {"controller": "feedback_linearization", "lambda1": 5.0}),
+    Case("FL l=10/15", {"controller": "feedback_linearization", "lambda1": 10.0, "lambda2": 15.0}),
+    Case("adaptive", {"controller": "adaptive"}),
+    Case("fuzzy (paper rules)", {"controller": "fuzzy_adaptive", "rule_base": "paper"}),
+    Case("fuzzy (magnitude)", {"controller": "fuzzy_adaptive", "rule_base": "magnitude"}),
+)
+
+
+def case_tables(scenario: Scenario, case: Case, dt: float, vehicle: Table | None = None) -> dict[str, Table]:
+    """What both sides read for one run: the scenario, the case's controller, the study's
+    vehicle options over them, one control period."""
+    return merge(cosim.tables_for(scenario.name, dt, control=case.control), vehicle)
+
+
+def metrics_of(rec: cosim.Record, dt: float, limit: float,
+               p_true: tuple[float, ...] | None) -> dict[str, Any]:
+    t = np.array(rec.t)
+    steady = metrics.steady_window(t, STEADY_FRACTION * (t[-1] + dt))
+    out: dict[str, Any] = {}
+    for name, band in ((sig.E_Y, BAND_Y), (sig.E_PSI, BAND_PSI)):
+        e = np.array(getattr(rec, name))
+        out[name] = {"all": metrics.window(t, e, dt), "steady": metrics.window(t[steady], e[steady], dt),
+                     "t_band": metrics.band_entry(t, e, band), "peak_steady": metrics.peak(e[steady])}
+    for name, commanded in ((sig.ALPHA_S, sig.ALPHA_S_CMD), (sig.ALPHA_B, sig.ALPHA_B_CMD)):
+        a = np.array(getattr(rec, name))
+        out[name] = {"peak": metrics.peak(a), "peak_steady": metrics.peak(a[steady]),
+                     "total_variation": float(np.sum(np.abs(np.diff(a)))),
+                     "integral_sq": float(np.sum(a * a) * dt)}
+        out[commanded] = {"peak": metrics.peak(np.array(getattr(rec, commanded)))}
+    # Commands reach the limit only when scaled to it (base.saturate); 1e-9 absorbs rounding.
+    peak = np.maximum(np.abs(np.array(rec.alpha_s_cmd)), np.abs(np.array(rec.alpha_b_cmd)))
+    out["saturated_percent"] = float(100.0 * np.mean(peak >= limit * (1 - 1e-9)))
+    series = [getattr(rec, name) for name in (sig.E_Y, sig.E_PSI, sig.ALPHA_S_CMD, sig.ALPHA_B_CMD,
+                                              sig.ALPHA_S, sig.ALPHA_B)]
+    out["finite"] = bool(all(np.all(np.isfinite(np.array(x, dtype=float))) for x in series))
+    if rec.p_hat and p_true is not None:
+        p_hat, p = np.array(rec.p_hat[-1]), np.array(p_true)
+        out["param_error_final"] = float(np.linalg.norm(p_hat - p) / np.linalg.norm(p))
+    return out
+
+
+def adaptive_checks(rec: cosim.Record, core: AutopilotCore) -> dict[str, Any]:
+    """Estimates inside the projection box and det(H_hat) away from zero at every step."""
+    ctrl = core.controller
+    if not isinstance(ctrl, AdaptiveComputedTorque):
+        return {}
+    p = np.array(rec.p_hat)
+    lo, hi = np.array(ctrl.box.lower), np.array(ctrl.box.upper)
+    dets = np.array([abs(b_inv_det(row)) for row in rec.p_hat])
+    return {"inside_box": bool(np.all((p >= lo) & (p <= hi))), "min_abs_det": float(dets.min()),
+            "finite_estimates": bool(np.all(np.isfinite(p)))}
+
+
+def _limit(tables: dict[str, Table]) -> float:
+    rudders = plant_params(tables).rudders
+    return rudders.limit or rudders.full_scale
+
+
+def evaluate(scenario: Scenario, case: Case, duration: float, dt: float,
+             vehicle: Table | None = None) -> dict[str, Any]:
+    tables = case_tables(scenario, case, dt, vehicle)
+    rec, core, plant = cosim.run(tables, duration)
+    p_true = nominal_parameters(plant.true_coefficients(plant.t))
+    out = {"scenario": scenario.name, "case": case.label,
+           "metrics": metrics_of(rec, dt, _limit(tables), p_true), **adaptive_checks(rec, core)}
+    stride = max(1, round(0.01 / dt))  # plots at 100 Hz of model time
+    plotted = (sig.T, sig.E_Y, sig.E_PSI, sig.ALPHA_S, sig.ALPHA_B)
+    out["series"] = {k: getattr(rec, k)[::stride] for k in plotted}
+    return out
+
+
+def evaluate_udp(scenario: Scenario, case: Case, duration: float, dt: float,
+                 vehicle: Table | None = None) -> dict[str, Any]:
+    """The same case through auv-hil: two processes over UDP loopback, lockstep."""
+    flags = AUTOPILOT.argv({"control": case.control, "loop": {"duration": duration}, "run": {"dt": dt}})
+    flags += VEHICLE.argv(vehicle or {})
+    with tempfile.TemporaryDirectory() as d:
+        proc = subprocess.run([sys.executable, "-m", "autopilot.launch.hil", "--scenario", scenario.name,
+                               *flags, "--no-recording", "--run-dir", d],
+                              capture_output=True, text=True, timeout=1800)
+        if proc.returncode != 0:
+            tail = proc.stderr.strip()[-300:]
+            raise RuntimeError(f"auv-hil failed for {scenario.name}/{case.label}: {tail}")
+        with np.load(Path(d) / "autopilot_trace.npz") as ap, np.load(Path(d) / "vehicle_trace.npz") as veh:
+            rec = cosim.Record(**{name: list(ap[name]) for name in cosim.RECORDED},
+                               alpha_s=list(veh[sig.ALPHA_S][1:]), alpha_b=list(veh[sig.ALPHA_B][1:]))
+    limit = _limit(case_tables(scenario, case, dt, vehicle))
+    return {"scenario": scenario.name, "case": case.label, "metrics": metrics_of(rec, dt, limit, None)}
+
+
+# --- output -----------------------------------------------------------------------------------
+
+
+def progress(done: int, total: int, label: str, start: float) -> None:
+    width = 30
+    filled = round(width * done / total)
+    rate = (WALL.now() - start) / max(done, 1)
+    eta = rate * (total - done)
+    sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} "
+                     f"{label[:40]:40s} eta {eta:4.0f} s")
+    sys.stderr.flush()
+    if done == total:
+        sys.stderr.write("\n")
+
+
+def table(results: list[dict[str, Any]]) -> str:
+    head = (f"{'scenario':10s} {'case':20s} {'RMS e_y':>9s} {'RMS e_psi':>9s} {'ss e_y':>9s} {'ss e_psi':>9s}"
+            f" {'t_band y':>8s} {'t_band psi':>10s} {'peak stern':>10s} {'peak bow':>9s} {'sat %':>6s}"
+            f" {'p err':>6s}")
+    lines = [head, "-" * len(head)]
+    for r in results:
+        m = r["metrics"]
+        p_err = m.get("param_error_final")
+        lines.append(
+            f"{r['scenario']:10s} {r['case']:20s} {m['e_y']['all']['rms']:9.3g}"
+            f" {m['e_psi']['all']['rms']:9.3g}"
+            f" {m['e_y']['steady']['rms']:9.3g} {m['e_psi']['steady']['rms']:9.3g}"
+            f" {m['e_y']['t_band']:8.3g} {m['e_psi']['t_band']:10.3g} {m['alpha_s']['peak']:10.4g}"
+            f" {m['alpha_b']['peak']:9.4g} {m['saturated_percent']:6.1f}"
+            f" {'' if p_err is None else f'{p_err:6.3f}'}")
+    return "\n".join(lines)
+
+
+def plot(results: list[dict[str, Any]], out: Path) -> list[Path]:
+    """Per scenario: e_y, e_psi and the stern and bow rudders of every case (Figs 2-10)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    for scenario in dict.fromkeys(r["scenario"] for r in results):
+        rows = [r for r in results if r["scenario"] == scenario and "series" in r]
+        if not rows:
+            continue
+        fig, axes = plt.subplots(4, 1, figsize=(9, 11), sharex=True)
+        for r in rows:
+            s = r["series"]
+            for ax, key in zip(axes, (sig.E_Y, sig.E_PSI, sig.ALPHA_S, sig.ALPHA_B), strict=True):
+                ax.plot(s["t"], s[key], label=r["case"], linewidth=0.9)
+        for ax, label in zip(axes, ("e_y (m)", "e_psi (rad)", "stern rudder (rad)", "bow rudder (rad)"),
+                             strict=True):
+            ax.set_ylabel(label)
+            ax.grid(True, alpha=0.3)
+        axes[0].legend(fontsize=8, ncol=2)
+        axes[-1].set_xlabel("model time (s)")
+        fig.suptitle(f"{scenario}: {SCENARIOS[scenario].description}")
+        fig.tight_layout()
+        path = out / f"{scenario}.png"
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+# --- command ----------------------------------------------------------------------------------
+
+
+def parser() -> argparse.ArgumentParser:
+    p = OneLineParser(prog="auv-compare", description=__doc__)
+    p.add_argument("--duration", type=float, default=20.0, help="model s per run")
+    p.add_argument("--dt", type=float, default=1e-3, help="control period, model s")
+    p.add_argument("--scenarios", nargs="+", choices=list(SCENARIOS), default=None)
+    p.add_argument("--cases", nargs="+", type=int, default=None,
+                   help="indices of the cases: " + ", ".join(f"{i}={c.label}" for i, c in enumerate(CASES)))
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--udp", action="store_true", help="run every case as two processes over UDP (slower)")
+    p.add_argument("--out", type=Path, default=None, help="default: logs/study-<date-time>")
+    p.add_argument("--no-plots", action="store_true")
+    VEHICLE.add_to(p)  # over every scenario's own values (--dt is the study's, for both sides)
+    return p
+
+
+def selected(args: argparse.Namespace) -> list[tuple[Scenario, Case]]:
+    scenarios = [s for s in SCENARIOS.values() if args.scenarios is None or s.name in args.scenarios]
+    if args.cases is not None and any(not 0 <= i < len(CASES) for i in args.cases):
+        raise ValueError(f"--cases takes indices 0..{len(CASES) - 1}")
+    cases = [c for i, c in enumerate(CASES) if args.cases is None or i in args.cases]
+    return [(s, c) for s in scenarios for c in cases]
+
+
+def run_all(runs: list[tuple[Scenario, Case]], args: argparse.Namespace) -> list[dict[str, Any]]:
+    fn = evaluate_udp if args.udp else evaluate
+    jobs = 1 if args.udp else max(1, args.jobs)  # a UDP run already occupies two processes
+    start, results = WALL.now(), []
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        vehicle = VEHICLE.tables(args)
+        futures = {pool.submit(fn, s, c, args.duration, args.dt, vehicle): (s, c) for s, c in runs}
+        for i, fut in enumerate(as_completed(futures), start=1):
+            results.append(fut.result())
+            s, c = futures[fut]
+            progress(i, len(runs), f"{s.name} / {c.label}", start)
+    order = {(s.name, c.label): i for i, (s, c) in enumerate(runs)}
+    return sorted(results, key=lambda r: order[(r["scenario"], r["case"])])
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+
+    def body(_stop: Stop) -> int:
+        if not (math.isfinite(args.dt) and args.dt > 0 and math.isfinite(args.duration)
+                and args.duration >= 10 * args.dt):
+            raise ValueError("--dt must be positive and --duration at least ten control periods")
+        runs = selected(args)
+        out = args.out or Path("logs") / f"study-{time.strftime('%Y%m%d-%H%M%S')}"
+        out.mkdir(parents=True, exist_ok=True)
+        start = WALL.now()
+        results = run_all(runs, args)
+        wall = WALL.now() - start
+        print(table(results))
+        plots = [] if args.no_plots or args.udp else plot(results, out)
+        doc = {"duration_s": args.duration, "dt_s": args.dt, "steady_from_s": STEADY_FRACTION * args.duration,
+               "bands": {"e_y_m": BAND_Y, "e_psi_rad": BAND_PSI}, "wall_s": wall,
+               "transport": "udp" if args.udp else "in-process codec",
+               "scenarios": {s.name: s.description for s in SCENARIOS.values()},
+               "results": [{k: v for k, v in r.items() if k != "series"} for r in results]}
+        (out / "study.json").write_text(json.dumps(doc, indent=1, default=float) + "\n")
+        print(f"{len(results)} runs in {wall:.1f} s wall; outputs in {out} "
+              f"(study.json{', ' + str(len(plots)) + ' PNG plots' if plots else ''})")
+        return EXIT_OK
+
+    return run_main("auv-compare", body)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
