@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from array import array
+from collections import namedtuple
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +18,7 @@ from autopilot.estimation import AccelerationEstimator
 from autopilot.reference import Reference
 from link import messages as m
 from link import signals as sig
+from link.description import WIRE_FULL_SCALE_RAD
 
 
 def measurement_from_odometry(od: m.Odometry, t: float | None = None) -> Measurement:
@@ -39,13 +41,14 @@ def measurement_from_ned(att: m.Attitude, pos: m.LocalPositionNed, t: float | No
 # The trace's columns, names of link.signals: alpha_s_cmd, alpha_b_cmd are the commanded rudders.
 TRACE_FIELDS = (sig.T, sig.Y, sig.PSI, sig.Y_D, sig.PSI_D, sig.E_Y, sig.E_PSI,
                 sig.ALPHA_S_CMD, sig.ALPHA_B_CMD)
+TraceRow = namedtuple("TraceRow", TRACE_FIELDS)  # one step of the trace, read by name
 
 
 @dataclass(frozen=True, slots=True)
 class Actuation:
     """Rudder angles (rad) and how they go on the wire (normalized by full_scale)."""
 
-    full_scale: float = 1000.0  # rad per unit normalized command (the vehicle's rudder range)
+    full_scale: float = WIRE_FULL_SCALE_RAD  # rad per unit normalized command (the vehicle's rudder range)
     target_system: int = 1  # the vehicle found: the loop sets its ids (autopilot.loop)
     target_component: int = 1
 
@@ -68,7 +71,7 @@ class AutopilotCore:
         # Flat float64 rows of TRACE_FIELDS: 72 B a step, where a list of tuples took 434 B
         # (tests/benchmarks/soak.py measured the growth over an hour of model time).
         self._rows = array("d")
-        self.last: tuple[float, ...] = ()  # the latest row, for telemetry
+        self.last: TraceRow | None = None  # the latest row, for telemetry
         self._t_prev: float | None = None
         self._dt_first = dt  # s: the step's dt when there is no previous sample
 
@@ -92,7 +95,7 @@ class AutopilotCore:
             meas = self.estimator(meas, dt)
         alpha_s, alpha_b = self.controller.update(meas, ref, dt)
         alpha_s, alpha_b, self.saturated = saturate(alpha_s, alpha_b, self.rudder_limit)
-        self.last = (meas.t, meas.y, meas.psi, ref.y_d, ref.psi_d, meas.y - ref.y_d,
+        self.last = TraceRow(meas.t, meas.y, meas.psi, ref.y_d, ref.psi_d, meas.y - ref.y_d,
                      meas.psi - ref.psi_d, alpha_s, alpha_b)
         self._rows.extend(self.last)
         return alpha_s, alpha_b

@@ -12,6 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from autopilot.controllers.base import Measurement
+from autopilot.core import TraceRow
 from autopilot.telemetry import Telemetry
 from link import signals as sig
 
@@ -36,7 +37,7 @@ class Recorder:
         self._last_arrival: float | None = None
         self._next_progress = progress or 0.0
 
-    def step(self, meas: Measurement, north: float, alpha: tuple[float, float], row: tuple[float, ...],
+    def step(self, meas: Measurement, north: float, alpha: tuple[float, float], row: TraceRow,
              terms: dict[str, float], arrived: float, now: float,
              link_figures: Callable[[], dict[str, float]]) -> None:
         """One controlled step: alpha as sent (rad), `row` the core's trace row, arrived/now wall s."""
@@ -47,14 +48,14 @@ class Recorder:
             h.step_intervals.append(arrived - self._last_arrival)
         self._last_arrival = arrived
         # Entity paths are the names of link.signals (the trace row is core.TRACE_FIELDS).
-        values = {sig.Y: meas.y, sig.PSI: meas.psi, sig.Y_D: row[3], sig.PSI_D: row[4],
-                  sig.E_Y: row[5], sig.E_PSI: row[6], sig.ALPHA_S_CMD: alpha[0], sig.ALPHA_B_CMD: alpha[1]}
+        values = {sig.Y: meas.y, sig.PSI: meas.psi, sig.Y_D: row.y_d, sig.PSI_D: row.psi_d, sig.E_Y: row.e_y,
+                  sig.E_PSI: row.e_psi, sig.ALPHA_S_CMD: alpha[0], sig.ALPHA_B_CMD: alpha[1]}
         values.update(terms)
         self.tel.scalars(meas.t, values)
         if h.steps % self.map_every == 1:
             # The reference gives y_d only: the desired path is drawn at the vehicle's north.
             self.tel.path_point(meas.t, "map/actual", north, meas.y)
-            self.tel.path_point(meas.t, "map/desired", north, row[3])
+            self.tel.path_point(meas.t, "map/desired", north, row.y_d)
         self._health_window(now, meas.t, link_figures)
         self._progress(meas.t)
 

@@ -6,7 +6,6 @@ rms, iae, itae, peak (autopilot.metrics), for e_y, e_psi, alpha_s_cmd and alpha_
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -14,6 +13,7 @@ import numpy as np
 
 from autopilot import metrics
 from link import signals as sig
+from link.files import write_json
 
 SIGNALS = (sig.E_Y, sig.E_PSI, sig.ALPHA_S_CMD, sig.ALPHA_B_CMD)
 
@@ -33,10 +33,7 @@ def tracking_summary(trace: dict[str, np.ndarray], transient: float) -> dict[str
 
 
 def write_summary(path: Path, summary: dict[str, Any]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(summary, indent=2, sort_keys=True, default=float) + "\n")
-    tmp.replace(path)  # a reader never sees half a summary
+    write_json(path, summary)  # atomic: a reader never sees half a summary
 
 
 def format_summary(s: dict[str, Any]) -> str:

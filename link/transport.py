@@ -25,9 +25,10 @@ MAX_DATAGRAM = 65535
 MAX_PEERS = 8  # udpin: peers that get our telemetry
 
 
-def free_udp_port(host: str = "127.0.0.1") -> int:
-    """A UDP port free on `host` now (the OS's choice), for a launcher to hand to both sides."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+def free_port(host: str = "127.0.0.1", kind: socket.SocketKind = socket.SOCK_DGRAM) -> int:
+    """A port free on `host` now (the OS's choice; UDP unless `kind` says TCP), for a launcher
+    to hand to both sides."""
+    with socket.socket(socket.AF_INET, kind) as s:
         s.bind((host, 0))
         return int(s.getsockname()[1])
 

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-import socket
 import subprocess
 import sys
 from pathlib import Path
 
+from link.transport import free_port
+
+__all__ = ["REPO", "LineWatcher", "free_port", "one_line_error", "program", "reap", "run", "start"]
 REPO = Path(__file__).resolve().parent.parent
 
 
@@ -23,12 +25,6 @@ def run(module: str, *args: str, timeout: float = 120.0,
 def start(module: str, *args: str, cwd: Path | None = None, new_session: bool = False) -> subprocess.Popen:
     return subprocess.Popen(program(module, *args), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, cwd=cwd or REPO, start_new_session=new_session)
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def one_line_error(stderr: str, prog: str) -> str:

@@ -30,12 +30,7 @@ def test_estimates_stay_in_the_box_and_finite(scenario, case):
     assert r["finite_estimates"] and r["metrics"]["finite"]
 
 
-def test_udp_run_gives_the_same_numbers_as_in_process():
-    scenario = SCENARIOS["drift"]
-    case = next(c for c in CASES if c.label == "adaptive")
-    udp = evaluate_udp(scenario, case, duration=2.0, dt=1e-3)["metrics"]
-    mem = evaluate(scenario, case, duration=2.0, dt=1e-3)["metrics"]
-    mem.pop("param_error_final")
+def assert_same_metrics(udp: dict, mem: dict) -> None:
     for key in ("e_y", "e_psi", "alpha_s", "alpha_b", "alpha_s_cmd", "alpha_b_cmd"):
         for name, value in udp[key].items():
             expected = mem[key][name]
@@ -45,6 +40,37 @@ def test_udp_run_gives_the_same_numbers_as_in_process():
             else:
                 assert value == pytest.approx(expected, rel=1e-9, abs=1e-12, nan_ok=True), (key, name)
     assert udp["saturated_percent"] == mem["saturated_percent"]
+
+
+def test_udp_run_gives_the_same_numbers_as_in_process():
+    scenario = SCENARIOS["drift"]
+    case = next(c for c in CASES if c.label == "adaptive")
+    udp = evaluate_udp(scenario, case, duration=2.0, dt=1e-3)["metrics"]
+    mem = evaluate(scenario, case, duration=2.0, dt=1e-3)["metrics"]
+    assert_same_metrics(udp, mem)
+
+
+def test_every_scenario_through_udp_equals_in_process(tmp_path):
+    # Each scenario is data both sides read: through auv-hil (two processes, its --scenario) it
+    # must give what the co-simulation gives, for the adaptive law (the most state to diverge).
+    proc = run("autopilot.launch.study", "--udp", "--duration", "0.3", "--cases", "2", "--out", str(tmp_path),
+               timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    results = json.loads((tmp_path / "study.json").read_text())["results"]
+    assert [r["scenario"] for r in results] == list(SCENARIOS)
+    for r in results:
+        mem = evaluate(SCENARIOS[r["scenario"]], CASES[2], duration=0.3, dt=1e-3)["metrics"]
+        assert_same_metrics(r["metrics"], mem)
+
+
+def test_compare_udp_realistic_two_seconds(tmp_path):
+    # The command the structure issue found broken ("unrecognized arguments: --psi0 20").
+    proc = run("autopilot.launch.study", "--udp", "--scenarios", "realistic", "--duration", "2",
+               "--out", str(tmp_path), timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads((tmp_path / "study.json").read_text())
+    assert len(doc["results"]) == len(CASES)
+    assert all(r["metrics"]["finite"] and r["metrics"]["alpha_s"]["peak"] <= 0.4 for r in doc["results"])
 
 
 def test_compare_command_writes_table_json_and_plots(tmp_path):

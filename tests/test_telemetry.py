@@ -21,6 +21,7 @@ from rerun.chunk import RrdReader
 
 from autopilot.controllers.adaptive import P_NAMES
 from autopilot.telemetry import EVENTS_ENTITY, TIMELINE, Telemetry, TelemetryError, blueprint
+from link.transport import free_port
 
 RERUN_BIN = Path(rerun_cli.__file__).with_name("rerun")  # the real binary, not the Python wrapper
 needs_rerun_cli = pytest.mark.skipif(not RERUN_BIN.exists(), reason="rerun CLI binary not installed")
@@ -253,12 +254,6 @@ def test_rrd_verify_accepts_recording(mixed_run: tuple[Path, dict[str, int]]) ->
     assert result.returncode == 0, result.stderr
 
 
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
 def live_rows(path: Path, entity: str, expected: int, within_s: float = 10.0) -> list[float]:
     """Values of `entity` once the receiver has written `expected` rows (it writes asynchronously)."""
     deadline = time.monotonic() + within_s
@@ -273,7 +268,7 @@ def live_rows(path: Path, entity: str, expected: int, within_s: float = 10.0) ->
 @needs_rerun_cli
 def test_file_and_live_viewer_at_once(tmp_path: Path) -> None:
     """A headless `rerun --save` receiver stands in for the viewer; both copies hold every sample."""
-    port = free_port()
+    port = free_port(kind=socket.SOCK_STREAM)  # the viewer's gRPC server
     live = tmp_path / "live.rrd"
     receiver = subprocess.Popen(
         [str(RERUN_BIN), "--port", str(port), "--save", str(live)],

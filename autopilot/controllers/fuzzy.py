@@ -25,7 +25,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from autopilot.controllers.adaptive import AdaptiveComputedTorque
+from autopilot.controllers.adaptive import PAPER_GAMMA, AdaptiveComputedTorque
 from autopilot.controllers.base import Errors
 from link.coefficients import Coefficients
 
@@ -138,7 +138,8 @@ PAPER_RULES = RuleBase((("NB", "VS"), ("NS", "S"), ("ZE", "M"), ("PS", "L"), ("P
 MAGNITUDE_RULES = RuleBase((("NB", "VL"), ("NS", "M"), ("ZE", "S"), ("PS", "M"), ("PB", "VL")))
 """|e| small -> small gain, large -> large: the usual design (MODEL.md section 6)."""
 
-DEFAULT_SINGLETONS = Singletons((0.0005, 0.001, 0.002, 0.004, 0.008))
+# gamma / 4 .. 4 gamma around the paper's gamma (scaling by powers of 2 is exact in floats)
+DEFAULT_SINGLETONS = Singletons(tuple(PAPER_GAMMA * f for f in (0.25, 0.5, 1.0, 2.0, 4.0)))
 DEFAULT_SETS_Y = InputSets.symmetric(0.02, 0.1)  # m
 DEFAULT_SETS_PSI = InputSets.symmetric(0.05, 0.3)  # rad
 

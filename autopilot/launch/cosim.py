@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from autopilot.config import Settings
 from autopilot.controllers.adaptive import AdaptiveComputedTorque
 from autopilot.controllers.base import Measurement
-from autopilot.core import TRACE_FIELDS, AutopilotCore, measurement_from_odometry
+from autopilot.core import AutopilotCore, measurement_from_odometry
 from link import signals as sig
 from link.codec import PymavlinkCodec
 from link.description import SCENARIOS
@@ -27,7 +27,6 @@ from plant_sim.vehicle import odometry_of, rudders_from_controls, stamp_us
 
 DEPTH_M = 5.0  # the vehicle's default depth (VehicleConfig.depth): the same ODOMETRY bytes
 RECORDED = (sig.T, sig.E_Y, sig.E_PSI, sig.ALPHA_S_CMD, sig.ALPHA_B_CMD)  # from the autopilot's trace row
-COLUMN = {name: TRACE_FIELDS.index(name) for name in RECORDED}
 Measure = Callable[[Measurement, PlantState], Measurement]  # what the autopilot is given
 
 
@@ -92,7 +91,7 @@ class CoSimulation:
     def _record(self, rec: Record) -> None:
         row = self.core.last
         for name in RECORDED:
-            getattr(rec, name).append(row[COLUMN[name]])
+            getattr(rec, name).append(getattr(row, name))
         plant = self.plant
         rec.alpha_s.append(plant.rudders.angles[0])
         rec.alpha_b.append(plant.rudders.angles[1])

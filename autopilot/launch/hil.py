@@ -27,7 +27,7 @@ from link.clock import WALL
 from link.description import add_preset_arguments, layered
 from link.options import Options, Table
 from link.signing import write_key
-from link.transport import free_udp_port
+from link.transport import free_port
 from plant_sim import config as vehicle_config
 from plant_sim.vehicle import Mode
 
@@ -180,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
     def body(_stop: Stop) -> int:
         p = plan(args)  # a bad configuration is refused here, in one line, before any process starts
         run_dir = args.run_dir or Path("logs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
-        sim, ap = commands(args, p, run_dir, free_udp_port())
+        sim, ap = commands(args, p, run_dir, free_port())
         run_dir.mkdir(parents=True, exist_ok=True)
         if args.signing:
             key = run_dir / "signing.key"

@@ -17,34 +17,29 @@ import dataclasses
 import numpy as np
 
 from autopilot import metrics
-from autopilot.config import ControllerSettings, build_controller
-from autopilot.core import Actuation, AutopilotCore, measurement_from_odometry
+from autopilot.controllers.base import Measurement
 from autopilot.estimation import AccelerationEstimator
-from autopilot.reference import PAPER_REFERENCE
-from link.codec import PymavlinkCodec
-from plant_sim.params import PlantParams
-from plant_sim.plant import Plant
-from plant_sim.vehicle import odometry_of, rudders_from_controls, stamp_us
+from autopilot.launch import cosim
+from plant_sim.plant import PlantState
 
 
 def run(mode: str, tau: float, duration: float, dt: float) -> dict[str, float]:
-    plant = Plant(PlantParams(dt=dt))
-    ctrl = build_controller(ControllerSettings("adaptive"), rudder_limit=1000.0)
-    core = AutopilotCore(ctrl, PAPER_REFERENCE, dt, None, rudder_limit=1000.0)
-    est = AccelerationEstimator(tau)
-    vehicle, autopilot, act = PymavlinkCodec(1, 1), PymavlinkCodec(1, 191), Actuation()
+    tables = cosim.tables_for("nominal", dt, control={"controller": "adaptive", "accel_tau": tau})
+    est = AccelerationEstimator(tau)  # beside the autopilot's own, to score it against the truth
     err_ydd, err_psidd = [], []
-    for _ in range(round(duration / dt)):
-        s = plant.state()
-        meas = measurement_from_odometry(autopilot.decode(vehicle.encode(odometry_of(s, 5.0)))[0].msg)
+
+    def measure(meas: Measurement, s: PlantState) -> Measurement:
         estimated = est(meas, dt)
         if not np.isnan(estimated.ydd):
             err_ydd.append(estimated.ydd - s.ydd)
             err_psidd.append(estimated.psidd - s.rdot)
-        meas = estimated if mode == "estimated" else dataclasses.replace(meas, ydd=s.ydd, psidd=s.rdot)
-        alpha = core.step(meas)
-        cmd = vehicle.decode(autopilot.encode(act.command(stamp_us(plant.k, dt), *alpha)))[0].msg
-        plant.step(rudders_from_controls(cmd.controls, 1000.0))
+        return meas if mode == "estimated" else dataclasses.replace(meas, ydd=s.ydd, psidd=s.rdot)
+
+    sim = cosim.CoSimulation(tables, measure)
+    if mode == "exact":
+        sim.core.estimator = None  # the plant's accelerations go to the law as they are
+    sim.run(duration)
+    core = sim.core
     tr = core.trace()
     steady = metrics.steady_window(tr["t"], duration / 2)
     e_y, e_psi = np.array(err_ydd), np.array(err_psidd)
