@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import enum
 import math
 
 
@@ -19,10 +20,15 @@ class Periodic:
         return True
 
 
+class LinkEvent(enum.Enum):
+    LOST = "lost"
+    REGAINED = "regained"
+
+
 class LinkWatch:
     """Lost when nothing was heard for `timeout` seconds (ArduPilot GCS failsafe style).
 
-    `update` returns "lost" or "regained" on a transition and None otherwise.
+    `update` returns a LinkEvent on a transition and None otherwise.
     """
 
     def __init__(self, timeout: float, now: float) -> None:
@@ -34,13 +40,13 @@ class LinkWatch:
     def feed(self, now: float) -> None:
         self.last_heard = now
 
-    def update(self, now: float) -> str | None:
+    def update(self, now: float) -> LinkEvent | None:
         silent = now - self.last_heard > self.timeout
         if silent and not self.is_lost:
             self.is_lost = True
             self.losses += 1
-            return "lost"
+            return LinkEvent.LOST
         if not silent and self.is_lost:
             self.is_lost = False
-            return "regained"
+            return LinkEvent.REGAINED
         return None

@@ -33,7 +33,7 @@ from link.clock import WALL, Clock
 from link.endpoint import Endpoint
 from link.files import write_json
 from link.options import opt
-from link.watch import LinkWatch, Periodic
+from link.watch import LinkEvent, LinkWatch, Periodic
 from plant_sim.gate import REFUSALS, Gate
 from plant_sim.params import ParameterError
 from plant_sim.plant import Plant
@@ -328,14 +328,14 @@ class Vehicle:
 
     def _check_failsafe(self, now: float) -> None:
         event = self.watch.update(now)
-        if event == "lost" and self.armed:
+        if event is LinkEvent.LOST and self.armed:
             self.failsafe = True
             latency = now - self.watch.last_heard
             self.failsafe_latencies.append(latency)
             self.publisher.say(m.MAV_SEVERITY_CRITICAL, "failsafe: controller link lost, rudders neutral")
             log.info("failsafe after %.4f s of controller silence (timeout %g s, step %.4f s)",
                      latency, self.cfg.failsafe_timeout, self.plant.params.dt / self.cfg.speed)
-        elif event == "regained" and self.failsafe:
+        elif event is LinkEvent.REGAINED and self.failsafe:
             self.failsafe = False
             self.publisher.say(m.MAV_SEVERITY_NOTICE, "failsafe cleared: controller link regained")
 
