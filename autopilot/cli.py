@@ -16,10 +16,10 @@ from autopilot.core import AutopilotCore
 from autopilot.loop import ControlLoop
 from autopilot.summary import format_summary, tracking_summary, write_summary
 from autopilot.telemetry import Telemetry
-from link.cli import EXIT_OK, OneLineParser, Stop, run_main
 from link.clock import WALL
 from link.description import add_preset_arguments, layered
 from link.endpoint import Endpoint
+from link.process import EXIT_OK, OneLineParser, Stop, run_main
 from link.signing import add_signing_args, signing_from
 
 

@@ -34,10 +34,10 @@ from autopilot.timebase import TimeBase
 from link import messages as m
 from link import sanity
 from link import signals as sig
-from link.cli import ControlLostError, PeerLostError
 from link.clock import WALL, Clock
 from link.endpoint import Endpoint
 from link.options import opt
+from link.process import ControlLostError, PeerLostError
 from link.watch import Periodic
 
 log = logging.getLogger(__name__)

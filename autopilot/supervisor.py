@@ -14,7 +14,7 @@ disarmed too) is handled as a restart. The policy is the loop's (autopilot.loop)
 
 from __future__ import annotations
 
-from link.cli import PeerLostError
+from link.process import PeerLostError
 
 NEUTRAL_PERIOD_S = 0.05  # wall s between neutral commands while telemetry is lost
 HEARTBEAT_GRACE_S = 1.5  # wall s after our arm during which a disarmed heartbeat may predate it

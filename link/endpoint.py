@@ -8,11 +8,11 @@ import select
 from pathlib import Path
 from typing import Any
 
-from link.cli import Stop
 from link.clock import WALL, Clock
 from link.codec import PymavlinkCodec
 from link.faults import FaultSpec, FaultyTransport
 from link.messages import Message, Received
+from link.process import Stop
 from link.signing import SigningConfig
 from link.tlog import TlogWriter
 from link.transport import open_transport

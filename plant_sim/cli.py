@@ -10,9 +10,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from link.cli import EXIT_OK, OneLineParser, Stop, run_main
 from link.description import add_preset_arguments, layered
 from link.endpoint import Endpoint
+from link.process import EXIT_OK, OneLineParser, Stop, run_main
 from link.signing import add_signing_args, signing_from
 from plant_sim.config import OPTIONS, Settings
 from plant_sim.plant import Plant

@@ -28,11 +28,11 @@ from typing import Any
 import numpy as np
 
 from link import messages as m
-from link.cli import PeerLostError
 from link.clock import WALL, Clock
 from link.endpoint import Endpoint
 from link.files import write_json
 from link.options import opt
+from link.process import PeerLostError
 from link.watch import LinkEvent, LinkWatch, Periodic
 from plant_sim.gate import REFUSALS, Gate
 from plant_sim.params import ParameterError

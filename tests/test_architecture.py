@@ -93,3 +93,17 @@ def test_imports_are_read_in_full_inside_functions(tmp_path):
         "    import plant_sim.vehicle\n"
     )
     assert imported_modules(source) == {"os.path", "plant_sim.cli", "plant_sim.params", "plant_sim.vehicle"}
+
+
+COMMANDS = {"plant_sim.cli", "autopilot.cli", "autopilot.launch.hil", "autopilot.launch.study"}
+
+
+def test_no_command_module_is_imported_as_a_library():
+    # A command's parser and main are its own: another command composes the configuration
+    # types (plant_sim.config, autopilot.config), it does not borrow a command's functions.
+    for package in ("link", "plant_sim", "autopilot"):
+        for path in modules(package):
+            if path.name != "__main__.py":  # `python -m package` runs the package's command
+                assert not imported_modules(path) & COMMANDS, path
+    for name in COMMANDS:
+        assert _is_module(name)

@@ -6,8 +6,8 @@ import signal
 
 import pytest
 
-from link.cli import Interrupted, Stop
 from link.endpoint import Endpoint
+from link.process import Interrupted, Stop
 
 
 def test_a_signal_stops_only_its_own_stop() -> None:

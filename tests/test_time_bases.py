@@ -122,9 +122,9 @@ def test_a_run_that_controlled_nothing_is_an_error():
     from autopilot.loop import ControlLoop, LoopConfig
     from autopilot.reference import PAPER_REFERENCE
     from autopilot.telemetry import Telemetry
-    from link.cli import ControlLostError
     from link.clock import SimClock
     from link.coefficients import PAPER
+    from link.process import ControlLostError
     from link.simlink import SimEndpoint
 
     clock = SimClock()

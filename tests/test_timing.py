@@ -23,9 +23,9 @@ from autopilot.reference import PAPER_REFERENCE
 from autopilot.supervisor import DISARM_SETTLE_S, NEUTRAL_PERIOD_S
 from autopilot.telemetry import Telemetry
 from link import messages as m
-from link.cli import ControlLostError, PeerLostError
 from link.clock import SimClock
 from link.coefficients import PAPER
+from link.process import ControlLostError, PeerLostError
 from link.simlink import SimEndpoint
 from link.watch import Periodic
 from plant_sim.params import PlantParams

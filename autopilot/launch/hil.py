@@ -22,10 +22,10 @@ import numpy as np
 
 from autopilot import config as autopilot_config
 from autopilot.summary import format_summary, write_summary
-from link.cli import EXIT_LINK, EXIT_OK, Interrupted, OneLineParser, Stop, run_main
 from link.clock import WALL
 from link.description import add_preset_arguments, layered
 from link.options import Options, Table
+from link.process import EXIT_LINK, EXIT_OK, Interrupted, OneLineParser, Stop, run_main
 from link.signing import write_key
 from link.transport import free_port
 from plant_sim import config as vehicle_config

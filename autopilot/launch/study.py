@@ -33,10 +33,10 @@ from autopilot.controllers.adaptive import AdaptiveComputedTorque, b_inv_det, no
 from autopilot.core import AutopilotCore
 from autopilot.launch import cosim
 from link import signals as sig
-from link.cli import EXIT_OK, OneLineParser, Stop, run_main
 from link.clock import WALL
 from link.description import RUDDERS, SCENARIOS, Scenario
 from link.options import Options, Table, merge
+from link.process import EXIT_OK, OneLineParser, Stop, run_main
 from plant_sim.config import PLANT, plant_params
 
 BAND_Y = 0.05  # m, error band for "time to enter"
