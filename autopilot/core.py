@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from array import array
 from collections import namedtuple
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -31,8 +31,22 @@ def measurement_from_odometry(od: m.Odometry, t: float | None = None) -> Measure
                        ydot=od.u * math.sin(psi) + od.v * math.cos(psi))
 
 
+def unwrap_yaw(psi: float, previous: float | None) -> float:
+    """`psi` moved by whole turns to within pi of `previous`: a continuous heading from
+    wrapped samples (ATTITUDE's yaw is -pi..pi, as is ODOMETRY's quaternion). A sample within
+    pi of the previous one is returned unchanged, so a continuous heading is untouched."""
+    if previous is None:
+        return psi
+    d = psi - previous
+    if -math.pi <= d <= math.pi or not math.isfinite(d):
+        return psi
+    return previous + math.remainder(d, 2 * math.pi)
+
+
 def measurement_from_ned(att: m.Attitude, pos: m.LocalPositionNed, t: float | None = None) -> Measurement:
-    """ATTITUDE + LOCAL_POSITION_NED (what ArduPilot sends): body sway from NED velocity."""
+    """ATTITUDE + LOCAL_POSITION_NED (what ArduPilot sends): body sway from NED velocity.
+
+    psi is the wire's yaw (-pi..pi); AutopilotCore.step makes it continuous (unwrap_yaw)."""
     psi = att.yaw
     v = -pos.vx * math.sin(psi) + pos.vy * math.cos(psi)
     return Measurement(t=pos.time_s if t is None else t, y=pos.y, psi=psi, v=v, r=att.yawspeed, ydot=pos.vy)
@@ -73,6 +87,7 @@ class AutopilotCore:
         self._rows = array("d")
         self.last: TraceRow | None = None  # the latest row, for telemetry
         self._t_prev: float | None = None
+        self._psi_prev: float | None = None  # the last heading controlled on (unwrapped), kept over resync
         self._dt_first = dt  # s: the step's dt when there is no previous sample
 
     @property
@@ -91,6 +106,10 @@ class AutopilotCore:
         ref = self.reference(meas.t)
         dt = self._dt_first if self._t_prev is None else meas.t - self._t_prev
         self._t_prev = meas.t
+        psi = unwrap_yaw(meas.psi, self._psi_prev)
+        if psi != meas.psi:
+            meas = replace(meas, psi=psi)
+        self._psi_prev = psi
         if self.estimator is not None:
             meas = self.estimator(meas, dt)
         alpha_s, alpha_b = self.controller.update(meas, ref, dt)

@@ -41,6 +41,14 @@ from link.process import ControlLostError, PeerLostError
 from link.watch import Periodic
 
 log = logging.getLogger(__name__)
+
+
+def printable(text: str) -> str:
+    """`text` with every non-printable character (ESC, CR, BEL, ...) written as an escape,
+    so what a vehicle says cannot move the cursor, clear or retitle an operator's terminal."""
+    if text.isprintable():
+        return text
+    return "".join(ch if ch.isprintable() else ascii(ch)[1:-1] for ch in text)
 VEHICLE_TYPES = {m.MAV_TYPE_SUBMARINE, 10, 11, 1, 2}  # submarine, ground rover, boat, fixed wing, quad
 VEHICLE_COUNTERS = ("errors_comm", "signing", "authority", "values", "failsafes")  # its SYS_STATUS
 ARM_RETRY_S = 0.5  # wall s between arm commands until acknowledged
@@ -124,6 +132,9 @@ class ControlLoop:
                 if isinstance(rx.msg, m.Heartbeat) and rx.msg.type in VEHICLE_TYPES:
                     self.vehicle = (rx.system, rx.component)
             self._send_heartbeat(self.clock.now())
+        pin = getattr(getattr(self.link, "raw", None), "pin", None)
+        if pin is not None:
+            pin(*self.vehicle)  # udpin: the vehicle's address is never pushed out by other peers
         log.info("vehicle %d/%d found on %s; signing %s", *self.vehicle, self.link.describe(),
                  "on" if self.link.signing else "off")
         return self.vehicle
@@ -151,10 +162,10 @@ class ControlLoop:
 
     # --- messages ----------------------------------------------------------------------
     def _dispatch(self, received: list[m.Received], control: bool = True) -> None:
-        poll = self.intake.sort(received)
+        now = self.clock.now()
+        poll = self.intake.sort(received, now, self.timebase.period)
         for msg in poll.others:
             self._on_other(msg)
-        now = self.clock.now()
         if poll.heard and self.supervisor.state(now):
             log.info("telemetry regained at run time %.3f s; commanding again", self.t)
             self.recorder.event(self.t, "telemetry regained")
@@ -174,8 +185,9 @@ class ControlLoop:
             self._acks[msg.command] = msg.result
         elif isinstance(msg, m.StatusText):
             level = "WARN" if msg.severity <= m.MAV_SEVERITY_WARNING else "INFO"
-            self.recorder.event(self.t, msg.text, level)
-            log.info("vehicle says: %s", msg.text)
+            text = printable(msg.text)  # the vehicle's bytes never reach a terminal as control codes
+            self.recorder.event(self.t, text, level)
+            log.info("vehicle says: %s", text)
         elif isinstance(msg, m.Heartbeat):
             self.supervisor.heartbeat(msg.armed, self.clock.now())
         elif isinstance(msg, m.SysStatus):
@@ -190,6 +202,7 @@ class ControlLoop:
         self.recorder.event(self.t, text, "WARN")
         self.timebase.restart(poll.newest.stamp_us)
         self.intake.last_us = -1
+        self.intake.candidate = None
         self._last_command = None
         self.core.resync(self.timebase.period)
         self.supervisor.disarmed_at = None  # a rebooted vehicle is disarmed: the restart explains it
@@ -250,6 +263,11 @@ class ControlLoop:
 
     def _check_disarm(self, now: float) -> None:
         if not self.supervisor.disarm_due(now):
+            return
+        if self.intake.candidate is not None:
+            # States of a new time base are coming in: if they turn out to be a restart, the
+            # restart explains the disarm. Look again in DISARM_SETTLE_S.
+            self.supervisor.disarmed_at = now
             return
         self.supervisor.disarmed_at = None
         text = f"the vehicle was disarmed at run time {self.t:.3f} s, not by this autopilot"

@@ -48,7 +48,7 @@ class Recorder:
             h.step_intervals.append(arrived - self._last_arrival)
         self._last_arrival = arrived
         # Entity paths are the names of link.signals (the trace row is core.TRACE_FIELDS).
-        values = {sig.Y: meas.y, sig.PSI: meas.psi, sig.Y_D: row.y_d, sig.PSI_D: row.psi_d, sig.E_Y: row.e_y,
+        values = {sig.Y: row.y, sig.PSI: row.psi, sig.Y_D: row.y_d, sig.PSI_D: row.psi_d, sig.E_Y: row.e_y,
                   sig.E_PSI: row.e_psi, sig.ALPHA_S_CMD: alpha[0], sig.ALPHA_B_CMD: alpha[1]}
         values.update(terms)
         self.tel.scalars(meas.t, values)

@@ -19,12 +19,23 @@ Conventions:
   ever re-sending old points;
 * events (arming, failsafes) are ``TextLog`` rows on entity ``events``, sent at once (they are rare).
 
+Killed (kill -9, power loss) a process cannot write the footer rerun puts at the end of a file,
+and ``rerun rrd verify`` refuses a file without one. So, beside the one file finished at
+``close()``, the same recording also goes to crash segments: ``<stem>.segments/NNNN-<id>.rrd``
+next to the file, a new one every ``segment_s`` (``SEGMENT_S``) of wall time, everything
+buffered flushed into the segment first and the segment finished (footer written) when the
+next one opens. After a kill every segment but the newest is a complete file that verifies
+and opens in the viewer (together: they share one recording id); what is at risk is the
+newest segment, at most ``segment_s`` of wall time plus what rerun had not yet written.
+A clean ``close()`` deletes the segments: the main file is complete then.
+
 With no file and no viewer the recorder is a no-op that still counts samples, so tests and
 benchmarks can switch logging off without changing the loop.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
@@ -50,6 +61,7 @@ EVENTS_ENTITY = "events"
 MAP_ROOT = "map"
 DEFAULT_VIEWER_PORT = 9876
 LIVE_FLUSH_INTERVAL_S = 0.5  # wall-clock latency a live viewer may lag behind the loop
+SEGMENT_S = 2.0  # wall s of recording a kill -9 may lose (the crash segments' length)
 CLOSE_TIMEOUT_S = 5.0  # how long close() waits for an unreachable viewer before giving up on it
 N_PARAMS = 8  # number of adapted parameters p_hat/1 .. p_hat/8 laid out in the blueprint
 
@@ -151,6 +163,7 @@ class Telemetry:
         recording_name: str | None = None,
         batch_size: int = 1000,
         clock: Clock = WALL,
+        segment_s: float | None = SEGMENT_S,
     ) -> None:
         self._clock = clock  # wall time: when a live viewer is flushed to
         if batch_size < 1:
@@ -166,15 +179,26 @@ class Telemetry:
         self._live = spawn_viewer or connect_url is not None
         self._next_live_flush = self._clock.now() + LIVE_FLUSH_INTERVAL_S
         self._rec: rr.RecordingStream | None = None
+        # Crash segments (see the module's docstring): a second stream of the same recording.
+        self._segment_s = segment_s if self.rrd_path is not None and segment_s else None
+        self._seg: rr.RecordingStream | None = None
+        self._seg_files: list[Path] = []
+        self._statics: dict[str, object] = {}  # static archetypes by entity, sent to each new segment
+        self._next_segment = math.inf
+        self._timed = self._live or self._segment_s is not None  # scalars() looks at the clock
+        self._app, self._name = application_id, recording_name
         if self.rrd_path is not None or self._live:
             self._rec = self._open(application_id, recording_name, spawn_viewer, connect_url)
+        if self._segment_s is not None and self._rec is not None:
+            self._rotate()
 
     def _open(
         self, application_id: str, recording_name: str | None, spawn_viewer: bool, connect_url: str | None
     ) -> rr.RecordingStream:
         # A fresh recording id per recorder: rerun's default id is shared by the whole process,
         # which would merge two runs into one recording in a live viewer.
-        rec = rr.RecordingStream(application_id, recording_id=str(uuid.uuid4()))
+        self._recording_id = str(uuid.uuid4())
+        rec = rr.RecordingStream(application_id, recording_id=self._recording_id)
         if spawn_viewer:
             self._spawn(rec)
             connect_url = f"rerun+http://127.0.0.1:{DEFAULT_VIEWER_PORT}/proxy"
@@ -231,7 +255,7 @@ class Telemetry:
         series.v.append(value)
         if len(series.t) >= self._batch_size:
             self._send_series(name, series)
-        if self._live:
+        if self._timed:
             self._flush_if_due()
 
     def scalars(self, t: float, values: Mapping[str, float]) -> None:
@@ -246,7 +270,7 @@ class Telemetry:
             series.v.append(value)
             if len(series.t) >= batch_size:
                 self._send_series(name, series)
-        if self._live:
+        if self._timed:
             self._flush_if_due()
 
     def path_point(self, t: float, name: str, north: float, east: float) -> None:
@@ -264,11 +288,7 @@ class Telemetry:
         self._check_open()
         self._n_events += 1
         if self._rec is not None:
-            self._rec.send_columns(
-                EVENTS_ENTITY,
-                indexes=[_duration_column([t])],
-                columns=rr.TextLog.columns(text=[text], level=[level]),
-            )
+            self._send(EVENTS_ENTITY, [_duration_column([t])], rr.TextLog.columns(text=[text], level=[level]))
 
     def counts(self) -> dict[str, int]:
         """Samples accepted per name (sent or still buffered); events count under ``events``."""
@@ -304,6 +324,7 @@ class Telemetry:
         except RuntimeError as err:  # an unreachable viewer; the file sink is still finished below
             logger.warning("rerun viewer did not take all telemetry: %s", err)
         rec.disconnect()
+        self._close_segments()
 
     def __enter__(self) -> Telemetry:
         return self
@@ -326,15 +347,74 @@ class Telemetry:
             raise TelemetryError(f"telemetry {self.rrd_path} is closed")
 
     def _flush_if_due(self) -> None:
-        if self._clock.now() >= self._next_live_flush:
+        now = self._clock.now()
+        if now >= self._next_segment:
             self.flush()
+            self._rotate()
+        elif self._live and now >= self._next_live_flush:
+            self.flush()
+
+    def _send(self, entity: str, indexes: list[rr.TimeColumn], columns: object) -> None:
+        assert self._rec is not None
+        self._rec.send_columns(entity, indexes=indexes, columns=columns)  # type: ignore[arg-type]
+        if self._seg is not None:
+            self._seg.send_columns(entity, indexes=indexes, columns=columns)  # type: ignore[arg-type]
+
+    def _log_static(self, entity: str, archetype: object) -> None:
+        assert self._rec is not None
+        self._rec.log(entity, archetype, static=True)  # type: ignore[arg-type]
+        if self._segment_s is not None:
+            self._statics[entity] = archetype
+            if self._seg is not None:
+                self._seg.log(entity, archetype, static=True)  # type: ignore[arg-type]
+
+    def _rotate(self) -> None:
+        """Open the next crash segment (styles and layout again, so it opens alone), then finish
+        the previous one: its footer is written, it is a complete file from now on."""
+        assert self.rrd_path is not None and self._segment_s is not None
+        directory = self.rrd_path.with_name(self.rrd_path.stem + ".segments")
+        path = directory / f"{len(self._seg_files):04d}-{self._recording_id[:8]}.rrd"
+        old, self._seg = self._seg, None
+        try:
+            directory.mkdir(parents=True, exist_ok=True)
+            seg = rr.RecordingStream(self._app, recording_id=self._recording_id)
+            seg.set_sinks(rr.FileSink(path))
+        except (OSError, RuntimeError) as err:  # the main file goes on; only the crash copy stops
+            logger.warning("rerun crash segments stopped: cannot write %s: %s", path, err)
+            self._segment_s, self._next_segment = None, math.inf
+            self._timed = self._live
+        else:
+            self._seg_files.append(path)
+            if self._name is not None:
+                seg.send_recording_name(self._name)
+            seg.send_blueprint(blueprint())
+            for entity, archetype in self._statics.items():
+                seg.log(entity, archetype, static=True)  # type: ignore[arg-type]
+            self._seg = seg
+            self._next_segment = self._clock.now() + self._segment_s
+        if old is not None:
+            old.flush(timeout_sec=CLOSE_TIMEOUT_S)
+            old.disconnect()
+
+    def _close_segments(self) -> None:
+        """The main file is complete: the crash segments are not needed any more."""
+        seg, self._seg = self._seg, None
+        if seg is not None:
+            seg.flush(timeout_sec=CLOSE_TIMEOUT_S)
+            seg.disconnect()
+        for path in self._seg_files:
+            path.unlink(missing_ok=True)
+        if self._seg_files:
+            with contextlib.suppress(OSError):  # not ours alone (another run's segments), or gone
+                self._seg_files[0].parent.rmdir()
+        self._seg_files = []
 
     def _new_series(self, name: str) -> _Series:
         series = self._series[name] = _Series()
         if self._rec is not None:
             color = _series_color(name)
             style = rr.SeriesLines(names=name) if color is None else rr.SeriesLines(names=name, colors=color)
-            self._rec.log(name, style, static=True)
+            self._log_static(name, style)
         return series
 
     def _new_path(self, name: str) -> _Path:
@@ -342,14 +422,12 @@ class Telemetry:
         if self._rec is not None:
             color = _series_color(name) or _ACTUAL_RGB
             radii = rr.components.Radius.ui_points(_PATH_RADIUS_UI)
-            self._rec.log(name, rr.LineStrips2D.from_fields(colors=color, radii=radii), static=True)
+            self._log_static(name, rr.LineStrips2D.from_fields(colors=color, radii=radii))
         return path
 
     def _send_series(self, name: str, series: _Series) -> None:
         if self._rec is not None:
-            self._rec.send_columns(
-                name, indexes=[_duration_column(series.t)], columns=rr.Scalars.columns(scalars=series.v)
-            )
+            self._send(name, [_duration_column(series.t)], rr.Scalars.columns(scalars=series.v))
         series.sent += len(series.t)
         series.t = []
         series.v = []
@@ -357,9 +435,7 @@ class Telemetry:
     def _send_path(self, name: str, path: _Path) -> None:
         strips = _segments(path)
         if self._rec is not None:
-            self._rec.send_columns(
-                name, indexes=[_duration_column(path.t)], columns=rr.LineStrips2D.columns(strips=strips)
-            )
+            self._send(name, [_duration_column(path.t)], rr.LineStrips2D.columns(strips=strips))
         path.last = (float(strips[-1, 1, 0]), float(strips[-1, 1, 1]))
         path.sent += len(path.t)
         path.t = []

@@ -26,12 +26,39 @@ MAV_FRAME_BODY_FRD = 12
 _MIN_FRAME = mavlink2.HEADER_LEN_V1 + 2  # what pymavlink's parser expects before it has a header
 
 
+# Wire ranges of MAVLink's integer fields. Every integer the encoders put on the wire goes
+# through _int, so no value (a diverging plant's 341 m/s, a hostile stamp) can make struct.pack
+# raise: it saturates to its field's range instead.
+I8, U8 = (-(2**7), 2**7 - 1), (0, 2**8 - 1)
+I16, U16 = (-(2**15), 2**15 - 1), (0, 2**16 - 1)
+I32, U32 = (-(2**31), 2**31 - 1), (0, 2**32 - 1)
+U64 = (0, 2**64 - 1)
+
+
+def _int(x: float, bounds: tuple[int, int]) -> int:
+    """x rounded to an integer and saturated to `bounds` (lo, hi), the wire range of its field.
+
+    Infinities saturate to an end; NaN has no magnitude and goes out as 0 (or the end nearest
+    to it). Fields with an "unknown" value (GLOBAL_POSITION_INT.hdg) test for NaN first.
+    """
+    lo, hi = bounds
+    if x >= hi:
+        return hi
+    if x <= lo:
+        return lo
+    if x != x:  # NaN
+        return min(max(0, lo), hi)
+    return round(x)
+
+
 def _us(time_s: float) -> int:
-    return round(time_s * 1e6)
+    return _int(time_s * 1e6, U64)
 
 
 def _ms(time_s: float) -> int:
-    return round(time_s * 1e3) & 0xFFFFFFFF
+    """time_boot_ms: a uint32 counter that wraps after 49.7 days, as the spec's does (a clock,
+    not a magnitude: saturating would stop it); negative or NaN times go out as 0."""
+    return _int(time_s * 1e3, U64) & 0xFFFFFFFF
 
 
 @dataclass(slots=True)
@@ -71,6 +98,8 @@ class PymavlinkCodec:
         self._last_seq: dict[tuple[int, int], int] = {}
         self.frames: list[bytearray] | None = None  # when a list, decode() appends each well-formed frame
         self.well_formed = 0  # well-formed frames in the last decode() (signed or not, known or not)
+        self.accepted = 0  # of those, the frames that passed signing (all of them with signing off)
+        self.accepted_from: tuple[int, int] | None = None  # sender ids of the last accepted frame
 
     def encode(self, msg: m.Message) -> bytes:
         if self.signer is not None:
@@ -102,7 +131,8 @@ class PymavlinkCodec:
             parser.buf, parser.buf_index, parser.expected_length = bytearray(), 0, _MIN_FRAME
         out: list[m.Received] = []
         stats, frames, signer = self.stats, self.frames, self.signer
-        well_formed = 0
+        well_formed = accepted = 0
+        accepted_from = None
         for pm in raw:
             name = pm._type  # get_type(), without the call
             if name == "BAD_DATA":
@@ -117,6 +147,11 @@ class PymavlinkCodec:
                     setattr(stats, verdict, getattr(stats, verdict) + 1)
                     stats.last_rejected_from = (pm.get_srcSystem(), pm.get_srcComponent())
                     continue
+            header = pm._header
+            src = (header.srcSystem, header.srcComponent)
+            self._count_loss(src, header.seq)  # every accepted frame counts, decoded or not
+            accepted += 1  # passed signing (or signing is off): its sender may become a peer
+            accepted_from = (pm._header.srcSystem, pm._header.srcComponent)
             conv = _DECODERS.get(name)
             if conv is None:
                 stats.unknown += 1
@@ -128,11 +163,8 @@ class PymavlinkCodec:
                 continue
             stats.decoded += 1
             stats.by_type[name] = stats.by_type.get(name, 0) + 1
-            header = pm._header
-            src = (header.srcSystem, header.srcComponent)
-            self._count_loss(src, header.seq)
             out.append(m.Received(msg, src[0], src[1], getattr(pm, "time_usec", None)))
-        self.well_formed = well_formed
+        self.well_formed, self.accepted, self.accepted_from = well_formed, accepted, accepted_from
         return out
 
     def _count_loss(self, src: tuple[int, int], seq: int) -> None:
@@ -180,10 +212,10 @@ def _dec_odometry(pm: Any) -> m.Odometry:
 
 
 def _enc_target(a: m.ActuatorTarget) -> Any:
-    stamp = a.time_usec if a.time_usec is not None else _us(a.time_s)
-    controls = list(a.controls) + [0.0] * (8 - len(a.controls))
+    stamp = _int(a.time_usec, U64) if a.time_usec is not None else _us(a.time_s)
+    controls = (list(a.controls) + [0.0] * (8 - len(a.controls)))[:8]
     return mavlink2.MAVLink_set_actuator_control_target_message(
-        stamp, a.group, a.target_system, a.target_component, controls)
+        stamp, _int(a.group, U8), _int(a.target_system, U8), _int(a.target_component, U8), controls)
 
 
 def _dec_target(pm: Any) -> m.ActuatorTarget:
@@ -192,8 +224,8 @@ def _dec_target(pm: Any) -> m.ActuatorTarget:
 
 
 def _enc_heartbeat(h: m.Heartbeat) -> Any:
-    return mavlink2.MAVLink_heartbeat_message(h.type, h.autopilot, h.base_mode, h.custom_mode,
-                                              h.system_status, 3)
+    return mavlink2.MAVLink_heartbeat_message(_int(h.type, U8), _int(h.autopilot, U8), _int(h.base_mode, U8),
+                                              _int(h.custom_mode, U32), _int(h.system_status, U8), 3)
 
 
 def _dec_heartbeat(pm: Any) -> m.Heartbeat:
@@ -201,8 +233,8 @@ def _dec_heartbeat(pm: Any) -> m.Heartbeat:
 
 
 def _enc_command(c: m.CommandLong) -> Any:
-    return mavlink2.MAVLink_command_long_message(c.target_system, c.target_component, c.command,
-                                                 c.confirmation, *c.params)
+    return mavlink2.MAVLink_command_long_message(_int(c.target_system, U8), _int(c.target_component, U8),
+                                                 _int(c.command, U16), _int(c.confirmation, U8), *c.params)
 
 
 def _dec_command(pm: Any) -> m.CommandLong:
@@ -211,8 +243,8 @@ def _dec_command(pm: Any) -> m.CommandLong:
 
 
 def _enc_ack(a: m.CommandAck) -> Any:
-    return mavlink2.MAVLink_command_ack_message(a.command, a.result, 0, 0, a.target_system,
-                                                a.target_component)
+    return mavlink2.MAVLink_command_ack_message(_int(a.command, U16), _int(a.result, U8), 0, 0,
+                                                _int(a.target_system, U8), _int(a.target_component, U8))
 
 
 def _dec_ack(pm: Any) -> m.CommandAck:
@@ -220,7 +252,7 @@ def _dec_ack(pm: Any) -> m.CommandAck:
 
 
 def _enc_statustext(s: m.StatusText) -> Any:
-    return mavlink2.MAVLink_statustext_message(s.severity, s.text.encode()[:50], 0, 0)
+    return mavlink2.MAVLink_statustext_message(_int(s.severity, U8), s.text.encode()[:50], 0, 0)
 
 
 def _dec_statustext(pm: Any) -> m.StatusText:
@@ -247,10 +279,12 @@ def _dec_local(pm: Any) -> m.LocalPositionNed:
 
 
 def _enc_global(g: m.GlobalPosition) -> Any:
-    hdg = round(math.degrees(g.heading % (2 * math.pi)) * 100) % 36000
+    # hdg: cdeg in 0..35999, UINT16_MAX if unknown (the spec's): a non-finite heading is unknown.
+    hdg = round(math.degrees(g.heading % (2 * math.pi)) * 100) % 36000 if math.isfinite(g.heading) else U16[1]
     return mavlink2.MAVLink_global_position_int_message(
-        _ms(g.time_s), round(g.lat_deg * 1e7), round(g.lon_deg * 1e7), round(g.alt_m * 1e3),
-        round(g.relative_alt_m * 1e3), round(g.vx * 100), round(g.vy * 100), round(g.vz * 100), hdg)
+        _ms(g.time_s), _int(g.lat_deg * 1e7, I32), _int(g.lon_deg * 1e7, I32), _int(g.alt_m * 1e3, I32),
+        _int(g.relative_alt_m * 1e3, I32), _int(g.vx * 100, I16), _int(g.vy * 100, I16),
+        _int(g.vz * 100, I16), hdg)
 
 
 def _dec_global(pm: Any) -> m.GlobalPosition:
@@ -260,14 +294,15 @@ def _dec_global(pm: Any) -> m.GlobalPosition:
 
 
 def _enc_sys_status(s: m.SysStatus) -> Any:
-    volt = 0xFFFF if math.isnan(s.voltage_v) else round(s.voltage_v * 1000)
-    return mavlink2.MAVLink_sys_status_message(0, 0, 0, round(s.load_percent * 10), volt, -1, -1,
-                                               min(round(s.drop_rate_comm_percent * 100), 10000),
+    # voltage: UINT16_MAX is "unknown", so a known voltage saturates one below it
+    volt = 0xFFFF if math.isnan(s.voltage_v) else _int(s.voltage_v * 1000, (0, 0xFFFE))
+    return mavlink2.MAVLink_sys_status_message(0, 0, 0, _int(s.load_percent * 10, (0, 1000)), volt, -1, -1,
+                                               _int(s.drop_rate_comm_percent * 100, (0, 10000)),
                                                _u16(s.errors_comm), *(_u16(c) for c in s.errors_count))
 
 
 def _u16(count: int) -> int:
-    return min(max(int(count), 0), 0xFFFF)  # counters saturate on the wire
+    return _int(count, U16)  # counters saturate on the wire
 
 
 def _dec_sys_status(pm: Any) -> m.SysStatus:
@@ -277,8 +312,9 @@ def _dec_sys_status(pm: Any) -> m.SysStatus:
 
 
 def _enc_servo(s: m.ServoOutputRaw) -> Any:
-    pwm = list(s.pwm_us) + [0] * (8 - len(s.pwm_us))
-    return mavlink2.MAVLink_servo_output_raw_message(_us(s.time_s) & 0xFFFFFFFF, 0, *pwm[:8])
+    pwm = [_int(x, U16) for x in s.pwm_us[:8]] + [0] * (8 - len(s.pwm_us))
+    # time_usec is a uint32 here: a clock that wraps (after 71.6 min), as _ms's does
+    return mavlink2.MAVLink_servo_output_raw_message(_us(s.time_s) & 0xFFFFFFFF, 0, *pwm)
 
 
 def _dec_servo(pm: Any) -> m.ServoOutputRaw:
@@ -287,8 +323,9 @@ def _dec_servo(pm: Any) -> m.ServoOutputRaw:
 
 
 def _enc_outputs(a: m.ActuatorOutputs) -> Any:
-    values = list(a.outputs) + [0.0] * (32 - len(a.outputs))
-    return mavlink2.MAVLink_actuator_output_status_message(_us(a.time_s), (1 << len(a.outputs)) - 1, values)
+    values = (list(a.outputs) + [0.0] * (32 - len(a.outputs)))[:32]
+    active = _int((1 << len(a.outputs)) - 1, U32)
+    return mavlink2.MAVLink_actuator_output_status_message(_us(a.time_s), active, values)
 
 
 def _dec_outputs(pm: Any) -> m.ActuatorOutputs:

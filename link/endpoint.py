@@ -17,7 +17,18 @@ from link.signing import SigningConfig
 from link.tlog import TlogWriter
 from link.transport import open_transport
 
-MAX_DATAGRAMS_PER_POLL = 4096  # bounds one poll even under a flood
+# The receive work of one poll, bounded even under a flood. The peer's datagrams (udpout: the
+# target's, read first from a socket of their own; udpin: a peer heard) are read up to
+# MAX_DATAGRAMS_PER_POLL (a backlog after a stall); of the others at most MAX_OTHERS_PER_POLL
+# are parsed, the ones beyond dropped unparsed and counted (stats["rejected"]["flood"]), and
+# the poll stops reading at MAX_OTHERS_READ_PER_POLL of them: the rest waits in the kernel's
+# buffer, which drops the excess (not counted here). A flood then costs a poll about 0.1 ms
+# of reading and 0.2 ms of parsing (unsigned frames refused by signing), and once a poll had
+# to drop, wait() wakes only for the peer's socket (udpout) or its timeout: a step polls once,
+# plus once per datagram of its peer, not as often as junk arrives.
+MAX_DATAGRAMS_PER_POLL = 4096
+MAX_OTHERS_PER_POLL = 16
+MAX_OTHERS_READ_PER_POLL = 256
 MAX_DATAGRAM_BYTES = 4096  # MAVLink 2 frames are at most 280 bytes; a bigger datagram is dropped unparsed
 
 
@@ -58,7 +69,7 @@ class Endpoint:
         self.datagram = bool(getattr(self.raw, "datagram", False))
         self._heard = self.raw.heard if self.datagram and getattr(self.raw, "listen", False) else None
         self.codec = PymavlinkCodec(system, component, signing, clock)
-        self.tlog = TlogWriter(tlog, clock) if tlog is not None else None
+        self.tlog = TlogWriter(tlog, clock, private=signing is not None) if tlog is not None else None
         if self.tlog is not None:
             self.codec.frames = []
         self.signing = signing is not None
@@ -69,6 +80,10 @@ class Endpoint:
         self.sent = 0
         self.received_datagrams = 0
         self.oversize = 0
+        self.flood_dropped = 0  # datagrams from others beyond a poll's budget, dropped unparsed
+        self._flooded = False  # the last poll dropped: wait() listens to the peer only
+        peer_sock = getattr(self.raw, "peer_sock", None)
+        self._quiet_fd = peer_sock.fileno() if peer_sock is not None else self.raw.fileno()
 
     @property
     def stats(self) -> dict[str, Any]:
@@ -76,7 +91,8 @@ class Endpoint:
         out: dict[str, Any] = {
             "sent": self.sent, "received": s.decoded, "datagrams": self.received_datagrams,
             "bad": s.bad, "unknown": s.unknown, "lost": s.lost,
-            "rejected": {"truncated": s.truncated, "oversize": self.oversize, "malformed": s.malformed,
+            "rejected": {"truncated": s.truncated, "oversize": self.oversize, "flood": self.flood_dropped,
+                         "malformed": s.malformed,
                          "unsigned": s.unsigned, "bad_signature": s.bad_signature, "replay": s.replay},
             "signing": self.signing,
         }
@@ -104,25 +120,35 @@ class Endpoint:
         out: list[Received] = []
         recv, codec, datagram, heard = self.raw.recv, self.codec, self.datagram, self._heard
         decode, frames, tlog = codec.decode, codec.frames, self.tlog
+        raw, others, dropped = self.raw, 0, self.flood_dropped
         n = 0
         for _ in range(MAX_DATAGRAMS_PER_POLL):
             data = recv()
             if not data:
                 break
             n += 1
-            if datagram and len(data) > MAX_DATAGRAM_BYTES:
-                self.oversize += 1
-                continue
+            if datagram:
+                if not raw.from_peer:
+                    others += 1
+                    if others > MAX_OTHERS_PER_POLL:
+                        self.flood_dropped += 1
+                        if others >= MAX_OTHERS_READ_PER_POLL:
+                            break
+                        continue
+                if len(data) > MAX_DATAGRAM_BYTES:
+                    self.oversize += 1
+                    continue
             got = decode(data, datagram)
             if frames:
                 for frame in frames:
                     tlog.write(frame)  # type: ignore[union-attr]
                 frames.clear()
-            if heard is not None and codec.well_formed:
-                heard()  # a MAVLink peer (udpin): telemetry goes to it too
+            if heard is not None and codec.accepted:
+                heard(codec.accepted_from)  # a peer (udpin) once a frame passed signing: it gets telemetry
             if got:
                 out.extend(got)
         self.received_datagrams += n
+        self._flooded = self.flood_dropped != dropped
         return out
 
     def wait(self, timeout: float) -> bool:
@@ -133,14 +159,15 @@ class Endpoint:
                 timeout = min(timeout, due - self.clock.now())
         stop = self._stop
         wakeup_fd = stop.wakeup_fd
-        fds = [self.raw.fileno()] if wakeup_fd is None else [self.raw.fileno(), wakeup_fd]
+        fd = self._quiet_fd if self._flooded else self.raw.fileno()
+        fds = [fd] if wakeup_fd is None else [fd, wakeup_fd]
         readable, _, _ = select.select(fds, [], [], max(timeout, 0.0))
         if stop.stopped is not None:
             if wakeup_fd is not None:
                 with contextlib.suppress(OSError):
                     os.read(wakeup_fd, 512)  # drained, so a program finishing up does not spin
             stop.raise_if_stopped()
-        return bool(readable) and self.raw.fileno() in readable
+        return bool(readable) and fd in readable
 
     def receive(self, timeout: float) -> list[Received]:
         """poll(), waiting up to `timeout` seconds for the first datagram."""
@@ -155,6 +182,8 @@ class Endpoint:
         self.transport.close()
         if self.tlog is not None:
             self.tlog.close()
+        if self.codec.signer is not None:
+            self.codec.signer.close()  # the last signing timestamp stored now, not at exit
 
     def __enter__(self) -> Endpoint:
         return self

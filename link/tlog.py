@@ -5,6 +5,10 @@ Each record goes to the file in one unbuffered write, so a process killed at any
 (kill -9 included: the kernel finishes a write it has begun) leaves a log that is whole up
 to its last record; pymavlink's mavlogfile reads it. A short write (a full disk) is cut
 back to the last whole record and ends the log, with a warning, rather than leave a torn one.
+
+With signing on, the log holds signed frames (replayable, within the signing rules' limits,
+and material for an offline attack on the key), so it is private: `private=True` makes it
+mode 0600 from the moment it exists, whatever the umask, and an older log it truncates too.
 """
 
 from __future__ import annotations
@@ -21,10 +25,17 @@ log = logging.getLogger(__name__)
 
 
 class TlogWriter:
-    def __init__(self, path: Path | str, clock: Clock = WALL) -> None:
+    def __init__(self, path: Path | str, clock: Clock = WALL, private: bool = False) -> None:
         self.path, self.clock = Path(path), clock
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fd: int | None = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND, 0o644)
+        flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND | os.O_CLOEXEC
+        self._fd: int | None = os.open(self.path, flags, 0o600 if private else 0o644)
+        if private:
+            try:
+                os.fchmod(self._fd, 0o600)  # exact whatever the umask, and for a log that existed
+            except OSError:
+                os.close(self._fd)
+                raise
         self.records = 0
         self._size = 0
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import errno
 import os
+import select
 import socket
 from collections import OrderedDict
 from typing import Protocol
@@ -23,6 +24,7 @@ import link  # noqa: F401  (MAVLINK20 before pymavlink)
 
 MAX_DATAGRAM = 65535
 MAX_PEERS = 8  # udpin: peers that get our telemetry
+PEER_CHECK_EVERY = 16  # udpout: datagrams from others read between two looks at the target's socket
 
 
 def free_port(host: str = "127.0.0.1", kind: socket.SocketKind = socket.SOCK_DGRAM) -> int:
@@ -51,21 +53,59 @@ def _host_port(url: str, rest: str) -> tuple[str, int]:
     return host, int(port)
 
 
+def _route_to(target: tuple[str, int]) -> str:
+    """The local address the kernel would send from to reach `target` (a connected probe
+    socket sends nothing); loopback for a loopback target."""
+    if target[0].startswith("127."):
+        return "127.0.0.1"
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.connect((target[0], target[1] or 9))
+        return str(probe.getsockname()[0])
+
+
+def _connected_socket(local: str, target: tuple[str, int]) -> socket.socket | None:
+    """A UDP socket on an ephemeral port of `local`, connected to `target`, that a second
+    (unconnected) socket may share (SO_REUSEPORT); None where the system cannot."""
+    if not hasattr(socket, "SO_REUSEPORT") or not hasattr(select, "epoll"):
+        return None
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
+        s.bind((local, 0))
+        s.connect(target)
+    except OSError:
+        s.close()
+        return None
+    s.setblocking(False)
+    return s
+
+
 class UdpTransport:
     """One UDP socket. udpout sends to its one target; udpin replies to the peers it hears.
 
-    A udpin peer is remembered once a datagram from it held a well-formed MAVLink frame
-    (the endpoint calls `heard()`), at most MAX_PEERS of them, the least recently heard
-    forgotten first: a sender of junk from many ports gets no telemetry and cannot push
-    the real peers out.
+    A udpin peer is remembered once a datagram from it held a frame the codec accepted
+    (well-formed, and signed with our key when signing is on: the endpoint calls `heard()`),
+    at most MAX_PEERS of them, the least recently heard forgotten first: a sender of junk or
+    of unsigned frames to a signed link gets nothing, and cannot push the real peers out.
+    `pin(system, component)` (the autopilot, once it has found its vehicle) pins the peer
+    that sends with those ids: it is never forgotten, whoever else is heard.
     """
 
     datagram = True
 
     def __init__(self, url: str, host: str, port: int, listen: bool) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        # udpout: a second socket on the same port, connected to the target, gets the target's
+        # datagrams in a queue of their own (the kernel gives a connected socket its peer's),
+        # read first: a flood from elsewhere can neither delay nor overflow them.
+        self.peer_sock: socket.socket | None = None
+        self._poller: select.epoll | None = None  # both sockets behind one fd, for select()
+        self.from_peer = False  # the last datagram came from the target (or, udpin, a heard peer)
+        self._peer_skip = 0
         self.target: tuple[str, int] | None = None
-        self.heard_peers: OrderedDict[tuple[str, int], None] = OrderedDict()
+        self.heard_peers: OrderedDict[tuple[str, int], tuple[int, int] | None] = OrderedDict()  # -> ids
+        self.pinned: tuple[str, int] | None = None  # the peer never forgotten (pin())
+        self._pin_ids: tuple[int, int] | None = None
         self.last_addr: tuple[str, int] | None = None
         self._latest: tuple[str, int] | None = None  # the most recently heard peer, already at the end
         try:
@@ -73,13 +113,25 @@ class UdpTransport:
                 self.sock.bind((host, port))
             else:
                 self.target = (socket.gethostbyname(host), port)
-                self.sock.bind(("", 0))  # the ephemeral port sendto would pick, known from the start
+                # The interface that routes to the target, not every interface: a datagram to
+                # our port from another network is not even delivered to this socket.
+                local = _route_to(self.target)
+                self.peer_sock = _connected_socket(local, self.target)
+                if self.peer_sock is not None:  # SO_REUSEPORT: only sockets of our own user may share
+                    self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
+                self.sock.bind((local, self.peer_sock.getsockname()[1] if self.peer_sock else 0))
         except OSError as e:
             self.sock.close()
+            if self.peer_sock is not None:
+                self.peer_sock.close()
             if e.errno == errno.EADDRINUSE:
                 raise LinkError(f"cannot listen on {url!r}: UDP port {port} is already in use") from None
             raise LinkError(f"cannot open {url!r}: {e.strerror or e}") from None
         self.sock.setblocking(False)
+        if self.peer_sock is not None:
+            self._poller = select.epoll()
+            self._poller.register(self.sock.fileno(), select.EPOLLIN)
+            self._poller.register(self.peer_sock.fileno(), select.EPOLLIN)
         self.listen = listen
         self._recvfrom = self.sock.recvfrom
 
@@ -92,25 +144,52 @@ class UdpTransport:
         return self.sock.getsockname()
 
     def recv(self) -> bytes | None:
+        """The next datagram, the target's first (udpout); `from_peer` says whose it was."""
+        peer = self.peer_sock
+        if peer is not None:
+            if self._peer_skip <= 0:
+                try:
+                    data = peer.recv(MAX_DATAGRAM)
+                except (BlockingIOError, ConnectionRefusedError, InterruptedError):
+                    self._peer_skip = PEER_CHECK_EVERY  # empty: look again after a few others
+                else:
+                    self.last_addr, self.from_peer = self.target, True
+                    return data
+            self._peer_skip -= 1
         try:
             data, self.last_addr = self._recvfrom(MAX_DATAGRAM)
         except (BlockingIOError, ConnectionRefusedError, InterruptedError):
+            self._peer_skip = 0  # nothing else waiting: the next recv looks at the target's first
             return None
+        self.from_peer = self.last_addr in self.heard_peers or self.last_addr == self.target
         return data
 
-    def heard(self) -> None:
-        """The last datagram was MAVLink: remember its sender as a peer (udpin only)."""
+    def heard(self, ids: tuple[int, int] | None = None) -> None:
+        """The last datagram held an accepted frame (from system/component `ids`): remember its
+        sender as a peer (udpin only)."""
         addr = self.last_addr
-        if not self.listen or addr is None or addr == self._latest:
+        if not self.listen or addr is None:
+            return
+        if self.pinned is None and ids is not None and ids == self._pin_ids:
+            self.pinned = addr
+        if addr == self._latest:
             return
         self._latest = addr
         peers = self.heard_peers
         if addr in peers:
             peers.move_to_end(addr)
+            peers[addr] = ids
             return
-        peers[addr] = None
+        peers[addr] = ids
         if len(peers) > MAX_PEERS:
-            peers.popitem(last=False)
+            oldest = next(a for a in peers if a != self.pinned)  # the pinned peer stays
+            del peers[oldest]
+
+    def pin(self, system: int, component: int) -> None:
+        """Never forget the peer sending as system/component: the one most recently heard with
+        those ids, or else the first heard with them from now on (udpin only)."""
+        self._pin_ids = (system, component)
+        self.pinned = next((a for a, ids in reversed(self.heard_peers.items()) if ids == self._pin_ids), None)
 
     def write(self, data: bytes) -> None:
         # A peer gone or a full buffer loses this datagram, as UDP may. (try/except rather
@@ -128,9 +207,14 @@ class UdpTransport:
                 pass
 
     def fileno(self) -> int:
-        return self.sock.fileno()
+        """What select() waits on: the socket, or (udpout) an epoll of both, readable when either is."""
+        return self._poller.fileno() if self._poller is not None else self.sock.fileno()
 
     def close(self) -> None:
+        if self._poller is not None:
+            self._poller.close()
+        if self.peer_sock is not None:
+            self.peer_sock.close()
         self.sock.close()
 
 

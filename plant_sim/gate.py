@@ -26,6 +26,9 @@ REFUSALS: dict[str, tuple[int | None, str]] = {
     "bad_arm_params": (3, "bad arm params"),
     "nonfinite_controls": (3, "non-finite rudder"),
     "unsupported_group": (3, "other control group"),
+    # a rudder stamp outside the vehicle's window: before its boot, or ahead of the newest
+    # state it has published (no controller answers a state not yet sent): forged
+    "out_of_window": (3, "stamp out of window"),  # short: the STATUSTEXT holds 50 characters
     "unsupported_command": (None, "unsupported command"),
     "not_addressed": (None, "not addressed to us"),
     "disarmed": (None, "rudder while disarmed"),

@@ -13,6 +13,14 @@ from plant_sim.dynamics import PSI, X_N, Y_E, DynamicsParams, R, V, f
 from plant_sim.integrator import rk4_step
 from plant_sim.params import PlantParams
 
+# The physical envelope, in prime units (v / U, r L / U; L = 1 m): beyond it the plant has
+# diverged. The paper's task peaks at |v'| 4.8 and |r'| 2.1 (every controller, its 140-320 rad
+# rudders); an AUV sways at a few m/s at most. 100 is 20 to 50 times that, and at U = 1 m/s
+# still inside GLOBAL_POSITION_INT's int16 cm/s (327 m/s): a state beyond it is a model driven
+# far outside its validity (an unstable coefficient set, a hijacked rudder), not a manoeuvre.
+MAX_SWAY_PRIME = 100.0
+MAX_YAW_RATE_PRIME = 100.0
+
 
 @dataclass(frozen=True, slots=True)
 class PlantState:
@@ -92,6 +100,19 @@ class Plant:
         self.current.advance()
         if p.drift.delta != 0.0:
             self._dyn = self._dynamics_at(self.t)
+
+    def divergence(self) -> str | None:
+        """Why the state is outside the physical envelope (see MAX_SWAY_PRIME), or None."""
+        x, u = self.x, self.params.u
+        if not all(math.isfinite(xi) for xi in x):
+            names = ("x_n", "y_e", "psi", "v", "r")
+            bad = (n for n, xi in zip(names, x, strict=True) if not math.isfinite(xi))
+            return "non-finite " + ",".join(bad)
+        if abs(x[V]) > MAX_SWAY_PRIME * u:
+            return f"sway {x[V]:.4g} m/s beyond {MAX_SWAY_PRIME * u:g}"
+        if abs(x[R]) > MAX_YAW_RATE_PRIME * u:
+            return f"yaw rate {x[R]:.4g} rad/s beyond {MAX_YAW_RATE_PRIME * u:g}"
+        return None
 
     def replace_params(self, **changes: object) -> None:
         """For tests: a plant with some parameters changed, from the current state."""

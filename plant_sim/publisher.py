@@ -28,6 +28,12 @@ EARTH_RADIUS = 6_378_137.0  # m, WGS-84 equatorial
 TEXT_MAX = 50  # characters in a STATUSTEXT
 
 
+def wrap_pi(angle: float) -> float:
+    """`angle` in (-pi, pi], as MAVLink's ATTITUDE gives yaw."""
+    w = math.remainder(angle, 2 * math.pi)
+    return w + 2 * math.pi if w <= -math.pi else w
+
+
 def odometry_of(s: PlantState, depth: float, boot_s: float = 0.0) -> m.Odometry:
     """The ODOMETRY a step publishes: NED pose, body-frame velocities over ground."""
     return m.Odometry(boot_s + s.t, s.x_n, s.y_e, depth, s.psi, s.u_g, s.v_g, 0.0, s.r)
@@ -105,7 +111,7 @@ class Publisher:
         t = self.boot_s + s.t
         c, sn = math.cos(s.psi), math.sin(s.psi)
         vn, ve = s.u_g * c - s.v_g * sn, s.u_g * sn + s.v_g * c
-        self.link.send(m.Attitude(t, 0.0, 0.0, s.psi, 0.0, 0.0, s.r))
+        self.link.send(m.Attitude(t, 0.0, 0.0, wrap_pi(s.psi), 0.0, 0.0, s.r))  # -pi..pi, the spec's range
         self.link.send(m.LocalPositionNed(t, s.x_n, s.y_e, self.depth, vn, ve, 0.0))
         if self.telemetry is TelemetryKind.ARDUPILOT and k % self.secondary_every:
             return

@@ -11,6 +11,13 @@ Two ways to run time:
   runs every step, so neutral comes within the timeout plus one step. A stall of more than
   REANCHOR_BEHIND_S re-anchors the schedule at now instead of racing through missed steps.
 
+In both, a rudder command is obeyed only if its stamp (time_usec) lies in the vehicle's window:
+not before its boot, and not ahead of the newest state it has published (a controller answers
+states; it cannot answer one not yet sent). Refused commands of any kind feed no watchdog: only
+the controller's heartbeats and the commands obeyed keep the link alive. The plant is checked
+after every step (Plant.divergence): a diverging plant is said in STATUSTEXT and ends the run
+(PlantDivergedError, exit 3) instead of putting absurd numbers on the wire.
+
 The pieces: the Gate says who may command (plant_sim.gate), the Publisher says what the
 vehicle tells the world (plant_sim.publisher), and this module decides when. Every wait and
 deadline is read from the injected clock (link.clock), so tests drive it exactly.
@@ -39,13 +46,21 @@ from plant_sim.params import ParameterError
 from plant_sim.plant import Plant
 from plant_sim.publisher import Publisher, TelemetryKind, Trace, odometry_of
 
-__all__ = ["REFUSALS", "Mode", "TelemetryKind", "Trace", "Vehicle", "VehicleConfig", "odometry_of",
-           "rudders_from_controls", "stamp_us"]
+__all__ = ["REFUSALS", "Mode", "PlantDivergedError", "TelemetryKind", "Trace", "Vehicle", "VehicleConfig",
+           "odometry_of", "rudders_from_controls", "stamp_us"]
 
 log = logging.getLogger(__name__)
 REANCHOR_BEHIND_S = 0.25  # realtime: further behind the wall clock than this, stop catching up
 FORCE_ARM_MAGIC = 21196.0  # MAV_CMD_COMPONENT_ARM_DISARM param2: force (ArduPilot, PX4)
 LINGER_S = 2.0  # wall s after the last step for the controller to disarm
+# The window's edges are widened by this much: a controller on ArduPilot telemetry echoes the
+# state's time_boot_ms (ms, rounded), which may lie up to 0.5 ms after the state's time_usec.
+STAMP_SLACK_US = 1000
+
+
+class PlantDivergedError(PeerLostError):
+    """The plant left the physical envelope (plant_sim.plant.Plant.divergence): the run cannot go
+    on. A PeerLostError so that run_main ends the vehicle with a one-line error and exit 3."""
 
 
 class Mode(enum.StrEnum):
@@ -138,6 +153,7 @@ class Vehicle:
         self.accepted_targets = 0
         self.report = Periodic(0.2)  # wall s between collections of the link's refusal counters
         self.reanchors = 0
+        self.diverged: str | None = None  # why the plant was stopped, if it diverged
 
     @property
     def refused(self) -> Any:
@@ -164,22 +180,23 @@ class Vehicle:
                 self.publisher.ack(msg.command, m.MAV_RESULT_DENIED, rx)
             if refusal is not None:
                 return
-            self.watch.feed(now)
             if kind is m.CommandLong:
-                self._on_command(msg, rx, now)
+                obeyed = self._on_command(msg, rx, now)
             else:
-                self._on_target(msg, now)
+                obeyed = self._on_target(msg, rx, now)
+            if obeyed:  # a refused command (stale, forged stamp, bad value) keeps no link alive
+                self.watch.feed(now)
 
-    def _on_command(self, cmd: m.CommandLong, rx: m.Received, now: float) -> None:
+    def _on_command(self, cmd: m.CommandLong, rx: m.Received, now: float) -> bool:
         if cmd.command != m.MAV_CMD_COMPONENT_ARM_DISARM:
             self.gate.refused["unsupported_command"] += 1
             self.publisher.ack(cmd.command, m.MAV_RESULT_UNSUPPORTED, rx)
-            return
+            return False
         p1, p2 = cmd.params[0], cmd.params[1]
         if p1 not in (0.0, 1.0) or not (p2 in (0.0, FORCE_ARM_MAGIC) or math.isnan(p2)):
             self.gate.refuse("bad_arm_params", now, rx)
             self.publisher.ack(cmd.command, m.MAV_RESULT_DENIED, rx)
-            return
+            return False
         self.armed = p1 == 1.0
         self.was_armed |= self.armed
         if not self.armed:
@@ -187,32 +204,44 @@ class Vehicle:
         self.accepted_commands += 1
         self.publisher.ack(cmd.command, m.MAV_RESULT_ACCEPTED, rx)
         self.publisher.say(m.MAV_SEVERITY_INFO, "armed" if self.armed else "disarmed")
+        return True
 
-    def _on_target(self, tgt: m.ActuatorTarget, now: float) -> None:
+    def in_window(self, stamp: int) -> bool:
+        """Whether a command stamped `stamp` (time_usec) can answer a state this vehicle published:
+        not before its boot (its run's first state), not after its newest state."""
+        return (self.publisher.stamp_us(0.0) - STAMP_SLACK_US <= stamp
+                <= self.publisher.stamp_us(self.plant.t) + STAMP_SLACK_US)
+
+    def _on_target(self, tgt: m.ActuatorTarget, rx: m.Received, now: float) -> bool:
+        """True if the command was obeyed (applied, or taken as the awaited step's in lockstep)."""
         if tgt.group != 0:
             self.gate.refuse("unsupported_group", now)
-            return
+            return False
         alpha = rudders_from_controls(tgt.controls, self.full_scale)
         if alpha is None:
             self.gate.refuse("nonfinite_controls", now)
-            return
+            return False
+        stamp = tgt.time_usec if tgt.time_usec is not None else -1
+        if not self.in_window(stamp):
+            self.gate.refuse("out_of_window", now, rx)  # e.g. 2^63: would be obeyed, and all after it stale
+            return False
         if not self.armed:
             self.gate.refused["disarmed"] += 1
-            return
+            return False
+        if self.cfg.mode is Mode.LOCKSTEP:
+            if stamp != self.awaited:
+                return False  # an earlier step's answer, come again (a resent state): ignored
+            self.arrived = alpha
+        elif stamp < self.command_stamp:
+            self.gate.refused["stale"] += 1  # overtaken on the way (reordering)
+            return False
+        else:
+            self.command, self.command_stamp = alpha, stamp
         c_s, c_b = tgt.controls[m.RUDDER_STERN], tgt.controls[m.RUDDER_BOW]
         if c_s > 1.0 or c_s < -1.0 or c_b > 1.0 or c_b < -1.0:
             self.gate.refused["clamped"] += 1  # applied, clamped to full scale
-        if self.cfg.mode is Mode.LOCKSTEP:
-            if tgt.time_usec == self.awaited:
-                self.arrived = alpha
-                self.accepted_targets += 1
-            return
-        stamp = tgt.time_usec if tgt.time_usec is not None else -1
-        if stamp < self.command_stamp:
-            self.gate.refused["stale"] += 1  # overtaken on the way (reordering)
-            return
-        self.command, self.command_stamp = alpha, stamp
         self.accepted_targets += 1
+        return True
 
     # --- the wall clock ------------------------------------------------------------------
     def _pump(self, timeout: float) -> None:
@@ -281,6 +310,7 @@ class Vehicle:
                     break  # disarmed: hold time until armed again
                 self.command = alpha
                 self.plant.step(alpha)
+                self._check_plant()
                 self.publisher.step(self.plant.state(), self.plant.k)
             if self._done():
                 self._linger()
@@ -314,8 +344,21 @@ class Vehicle:
             self._check_failsafe(self.clock.now())
             applied = self.command if self.armed and not self.failsafe else (0.0, 0.0)
             self.plant.step(applied)
+            self._check_plant()
             self.publisher.step(self.plant.state(), self.plant.k)
         self._linger()
+
+    def _check_plant(self) -> None:
+        """After every step: a diverged plant is said (CRITICAL) and ends the run, before its state
+        is published. The trace keeps the states up to the last one inside the envelope."""
+        reason = self.plant.divergence()
+        if reason is None:
+            return
+        self.diverged = reason
+        self.publisher.say(m.MAV_SEVERITY_CRITICAL, f"plant diverged: {reason}")
+        raise PlantDivergedError(f"the plant diverged at model time {self.plant.t:.4f} s "
+                                 f"(step {self.plant.k}): {reason}; the run is stopped (the last command was "
+                                 f"{self.command[0]:.4g}, {self.command[1]:.4g} rad)")
 
     def _reanchor(self, now: float, due: float, period: float) -> float:
         """A stall (the machine, a debugger, SIGSTOP): go on from now rather than race through
@@ -365,6 +408,7 @@ class Vehicle:
             "failsafe_timeout_s": self.cfg.failsafe_timeout,
             "step_wall_s": self.plant.params.dt / self.cfg.speed,
             "clock_reanchors": self.reanchors,
+            "diverged": self.diverged,
             "nonfinite_state_values": int(np.count_nonzero(~np.isfinite(data))),
             "link": self.link.stats,
         }

@@ -135,6 +135,8 @@ def test_rudder_commands_with_hostile_values_are_clamped_or_refused(c_s, c_b, st
             assert v.refused["unsupported_group"] == 1 and v.command == (0.0, 0.0)
         elif not finite:
             assert v.refused["nonfinite_controls"] == 1 and v.command == (0.0, 0.0)
+        elif not v.in_window(stamp):  # a stamp no state of this vehicle's run carries (issue 9)
+            assert v.refused["out_of_window"] == 1 and v.command == (0.0, 0.0)
         else:
             assert v.accepted["targets"] == 1
 

@@ -276,4 +276,6 @@ def test_passphrase_on_both_sides_runs_and_a_wrong_one_is_a_clear_error(tmp_path
     assert ap.returncode == 3 and "auv-autopilot: error: no vehicle heartbeat" in ap_err, ap_err
     assert sim.returncode == 3 and "auv-sim: error: no controller armed the vehicle" in sim_err, sim_err
     assert "Traceback" not in ap_err + sim_err
-    assert json.loads((tmp_path / "vehicle.json").read_text())["refused"]["bad_signature"] > 0
+    # The vehicle's frames fail the autopilot's check, so it never becomes a peer the autopilot
+    # answers (issue 9: peers only from accepted frames): the vehicle is sent nothing at all.
+    assert json.loads((tmp_path / "vehicle.json").read_text())["refused"]["bad_signature"] == 0

@@ -18,6 +18,7 @@ import pytest
 
 from autopilot.controllers.feedback_linearization import FeedbackLinearization
 from autopilot.core import Actuation, AutopilotCore
+from autopilot.intake import RESTART_STATES
 from autopilot.loop import ControlLoop, LoopConfig
 from autopilot.reference import PAPER_REFERENCE
 from autopilot.supervisor import DISARM_SETTLE_S, NEUTRAL_PERIOD_S
@@ -326,9 +327,12 @@ def test_autopilot_detects_a_vehicle_restart_rearms_and_keeps_run_time():
     loop.run()
 
     assert loop.restarts == 1 and loop.rearms == 0
-    assert veh.arms == [0.0, 1.0]  # armed at the start, and again at the restart
+    # Armed at the start, and again once the restart is evident: RESTART_STATES states of the
+    # new time base in a row (one spoofed frame cannot restart the autopilot).
+    taken = 1.0 + (RESTART_STATES - 1) * DT
+    assert veh.arms == pytest.approx([0.0, taken], abs=EPS)
     arm_cmds = [t for t, c in veh.link.sent_of(m.CommandLong) if c.params[0] == 1.0]
-    assert arm_cmds == [0.0, 1.0]
+    assert arm_cmds == pytest.approx([0.0, taken], abs=EPS)
     t = loop.core.trace()["t"]
     assert np.all(np.abs(np.diff(t) - DT) < EPS)  # run time goes on one period a state, across the restart
     assert t[0] == 0.0 and t[-1] == pytest.approx(1.999, abs=EPS) and loop.t >= t[-1]
