@@ -41,6 +41,7 @@ import math
 import os
 import shutil
 import sys
+import threading
 import uuid
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -184,6 +185,7 @@ class Telemetry:
         self._seg: rr.RecordingStream | None = None
         self._seg_files: list[Path] = []
         self._statics: dict[str, object] = {}  # static archetypes by entity, sent to each new segment
+        self._finishing: list[threading.Thread] = []  # rotations under way (_rotate)
         self._next_segment = math.inf
         self._timed = self._live or self._segment_s is not None  # scalars() looks at the clock
         self._app, self._name = application_id, recording_name
@@ -369,35 +371,61 @@ class Telemetry:
                 self._seg.log(entity, archetype, static=True)  # type: ignore[arg-type]
 
     def _rotate(self) -> None:
-        """Open the next crash segment (styles and layout again, so it opens alone), then finish
-        the previous one: its footer is written, it is a complete file from now on."""
+        """Start the next crash segment, then finish the previous one (its footer written: a
+        complete file from then on). Done on a thread of its own: opening a stream and finishing
+        a file take milliseconds (1-4 ms measured, more on a busy machine) that a control loop at
+        100 Hz must not stall for. Until the next segment is ready the loop's data still goes
+        to the previous one, so segments overlap and never leave a gap."""
         assert self.rrd_path is not None and self._segment_s is not None
         directory = self.rrd_path.with_name(self.rrd_path.stem + ".segments")
         path = directory / f"{len(self._seg_files):04d}-{self._recording_id[:8]}.rrd"
-        old, self._seg = self._seg, None
+        first = not self._seg_files
+        self._seg_files.append(path)
+        self._next_segment = self._clock.now() + self._segment_s
+        before = [t for t in self._finishing if t.is_alive()]  # rotations take effect in order
+        args = (path, first, dict(self._statics), before)
+        if first:  # at the start, before any loop: the first segment is there when it returns
+            self._open_segment(*args)
+            return
+        thread = threading.Thread(target=self._open_segment, args=args, name="rrd-segment", daemon=True)
+        thread.start()
+        self._finishing = [*before, thread]
+
+    def _open_segment(self, path: Path, first: bool, statics: dict[str, object],
+                      before: list[threading.Thread]) -> None:
+        for thread in before:
+            thread.join(CLOSE_TIMEOUT_S)
         try:
-            directory.mkdir(parents=True, exist_ok=True)
+            path.parent.mkdir(parents=True, exist_ok=True)
             seg = rr.RecordingStream(self._app, recording_id=self._recording_id)
             seg.set_sinks(rr.FileSink(path))
         except (OSError, RuntimeError) as err:  # the main file goes on; only the crash copy stops
             logger.warning("rerun crash segments stopped: cannot write %s: %s", path, err)
             self._segment_s, self._next_segment = None, math.inf
             self._timed = self._live
-        else:
-            self._seg_files.append(path)
-            if self._name is not None:
-                seg.send_recording_name(self._name)
+            return
+        if self._name is not None:
+            seg.send_recording_name(self._name)
+        if first:
+            # The layout in the first segment only (sending it costs 5 ms, measured); later
+            # segments open with rerun's default layout, their styles (statics) still sent.
             seg.send_blueprint(blueprint())
-            for entity, archetype in self._statics.items():
-                seg.log(entity, archetype, static=True)  # type: ignore[arg-type]
-            self._seg = seg
-            self._next_segment = self._clock.now() + self._segment_s
+        for entity, archetype in statics.items():
+            seg.log(entity, archetype, static=True)  # type: ignore[arg-type]
+        old, self._seg = self._seg, seg
         if old is not None:
             old.flush(timeout_sec=CLOSE_TIMEOUT_S)
             old.disconnect()
 
+    def settle(self) -> None:
+        """Wait for the segment rotations under way (close() does; so may a test)."""
+        for thread in self._finishing:
+            thread.join(CLOSE_TIMEOUT_S)
+        self._finishing = []
+
     def _close_segments(self) -> None:
         """The main file is complete: the crash segments are not needed any more."""
+        self.settle()
         seg, self._seg = self._seg, None
         if seg is not None:
             seg.flush(timeout_sec=CLOSE_TIMEOUT_S)

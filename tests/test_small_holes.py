@@ -222,5 +222,6 @@ def test_clean_close_leaves_no_segments(tmp_path):
         for k in range(500):
             clock.advance(0.01)
             tel.scalars(0.01 * k, {"e_y": float(k)})
+        tel.settle()  # segments rotate on a thread of their own
         assert len(list((tmp_path / "r.segments").glob("*.rrd"))) >= 5
     assert sorted(x.name for x in tmp_path.iterdir()) == ["r.rrd"]
