@@ -19,6 +19,11 @@ two OS processes over UDP on 127.0.0.1 each time:
 Then the ratios auv-hil / pymavlink, auv-hil / udp and codec / pymavlink (medians).
 --profile adds one auv-hil run (the launcher's own commands) with each child under cProfile and
 prints each side's top 15 functions by cumulative and by own time.
+
+Known problem, not yet understood: about one invocation in three on this machine stops at the
+bare UDP warm-up with "the server never answered" while the server process is alive (seen with
+multiprocessing's fork; spawn cannot import this script's functions). Run it again; the next
+session on the throughput issue should find the cause before relying on the figures.
 """
 
 from __future__ import annotations
