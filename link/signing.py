@@ -57,6 +57,7 @@ from pathlib import Path
 from typing import Any
 
 from link.clock import WALL, Clock
+from link.files import open_private
 
 KEY_LEN = 32
 SIGNATURE_BLOCK_LEN = 13  # link id (1), timestamp (6), signature (6)
@@ -149,11 +150,10 @@ def write_key(path: Path | str, key: bytes | None = None) -> bytes:
     if len(key) != KEY_LEN:
         raise SigningError(f"a signing key is {KEY_LEN} bytes, got {len(key)}")
     try:
-        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        fd = open_private(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL)
     except OSError as e:
         raise SigningError(f"cannot create signing key {path}: {e.strerror or e}") from None
     try:
-        os.fchmod(fd, 0o600)  # the umask can only take bits away; make it exact
         os.write(fd, key.hex().encode("ascii") + b"\n")
     finally:
         os.close(fd)
@@ -220,9 +220,8 @@ class TimestampStore:
         tmp = self.path.with_name(f".{self.path.name}.tmp")  # one writer at a time: under the lock
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)  # left by a process killed mid-write
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o600)
+        fd = open_private(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL)
         try:
-            os.fchmod(fd, 0o600)
             os.write(fd, b"%d\n" % value)
             os.fsync(fd)
         finally:

@@ -19,6 +19,7 @@ import struct
 from pathlib import Path
 
 from link.clock import WALL, Clock
+from link.files import open_private
 
 _STAMP = struct.Struct(">Q")
 log = logging.getLogger(__name__)
@@ -29,13 +30,7 @@ class TlogWriter:
         self.path, self.clock = Path(path), clock
         self.path.parent.mkdir(parents=True, exist_ok=True)
         flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND | os.O_CLOEXEC
-        self._fd: int | None = os.open(self.path, flags, 0o600 if private else 0o644)
-        if private:
-            try:
-                os.fchmod(self._fd, 0o600)  # exact whatever the umask, and for a log that existed
-            except OSError:
-                os.close(self._fd)
-                raise
+        self._fd: int | None = open_private(self.path, flags) if private else os.open(self.path, flags, 0o644)
         self.records = 0
         self._size = 0
 
