@@ -32,6 +32,7 @@ from plant_sim import config as vehicle_config
 from plant_sim.vehicle import Mode
 
 STOP_GRACE_S = 5.0  # wall s a child has to finish its recordings after SIGTERM
+INTERRUPT_GRACE_S = 2.0  # wall s the children have to stop on their own when auv-hil is interrupted
 # The vehicle's options this launcher sets itself: the run's length is the autopilot's.
 LAUNCHER_SET = frozenset({"vehicle.duration", "vehicle.until_disarmed"})
 # Both sides' options, each declared once by its own configuration types; a flag both take
@@ -140,7 +141,12 @@ class Pair:
     def codes(self) -> dict[str, int]:
         return {name: p.returncode for name, p in self.procs.items()}
 
-    def stop(self) -> None:
+    def stop(self, first_wait: float = 0.0) -> None:
+        """SIGTERM to the children still running after `first_wait` wall s, then reap them."""
+        deadline = WALL.now() + first_wait
+        for p in self.procs.values():
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                p.wait(timeout=max(deadline - WALL.now(), 0.0))
         for p in self.procs.values():
             if p.poll() is None:
                 p.send_signal(signal.SIGTERM)
@@ -194,7 +200,9 @@ def main(argv: list[str] | None = None) -> int:
         try:
             codes = pair.wait(args.timeout)
         except Interrupted:
-            pair.stop()
+            # Ctrl-C reaches the whole process group: the children are stopping on their own
+            # SIGINT; a SIGTERM sent at once could overtake it (seen once on a busy machine).
+            pair.stop(first_wait=INTERRUPT_GRACE_S)
             raise
         if any(codes.values()) or not (run_dir / "summary.json").exists():
             print(f"auv-hil: run failed ({codes}); outputs in {run_dir}", file=sys.stderr)
