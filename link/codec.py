@@ -1,8 +1,13 @@
-"""MAVLink 2 codec: typed messages (link.messages) <-> bytes, through pymavlink.
+"""MAVLink 2 codec: typed messages (link.messages) <-> bytes, through pymavlink, and through
+link.lean for the per-step messages (ODOMETRY, SET_ACTUATOR_CONTROL_TARGET, ATTITUDE,
+LOCAL_POSITION_NED).
 
-The rest of the system calls only `encode` and `decode`, so a faster path for the few
-per-step messages (ODOMETRY, SET_ACTUATOR_CONTROL_TARGET) can replace the pymavlink
-calls here without touching the controllers, the plant or the processes.
+The rest of the system calls only `encode` and `decode`. Each `_enc_*` gives a message's
+field values in pymavlink's `fieldnames` order, which either pymavlink's message class or
+link.lean's packer turns into the same bytes. `decode` first tries link.lean's fast path
+(one whole frame of a lean message, CRC valid); anything else goes to pymavlink's parser,
+and the frames of both go through the same accounting (`_take`). `PymavlinkCodec(lean=False)`
+is the pymavlink-only codec, for comparisons.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink2
 
 import link  # noqa: F401  (sets MAVLINK20 before pymavlink is imported)
+from link import lean as lean_mod
 from link import messages as m
 from link.clock import WALL, Clock
 from link.signing import Signer, SigningConfig
@@ -83,12 +89,14 @@ class CodecStats:
 class PymavlinkCodec:
     """One per endpoint: owns the MAVLink 2 sequence counter and the parser's buffer.
 
-    `mav` packs (and signs, when a signing configuration is given); a second MAVLink object
-    parses, without a key, so that signatures are checked by link.signing (see there why).
+    `mav` packs (and signs, when a signing configuration is given), through pymavlink or, for
+    the lean messages, through link.lean from the same state; a second MAVLink object parses
+    what link.lean's fast path does not take, without a key, so that signatures are checked by
+    link.signing (see there why).
     """
 
     def __init__(self, system: int, component: int, signing: SigningConfig | None = None,
-                 clock: Clock = WALL) -> None:
+                 clock: Clock = WALL, lean: bool = True) -> None:
         self.mav = mavlink2.MAVLink(None, srcSystem=system, srcComponent=component)
         self._parser = mavlink2.MAVLink(None, srcSystem=system, srcComponent=component)
         self._parser.robust_parsing = True
@@ -96,7 +104,9 @@ class PymavlinkCodec:
         self.signer = Signer(signing, self.mav, clock) if signing is not None else None
         self.stats = CodecStats()
         self._last_seq: dict[tuple[int, int], int] = {}
-        self.frames: list[bytearray] | None = None  # when a list, decode() appends each well-formed frame
+        self.frames: list[bytes | bytearray] | None = None  # a list: decode() appends each well-formed frame
+        self._packers: dict[type[Any], lean_mod.Lean] = lean_mod.BY_CLASS if lean else {}
+        self._lean = lean
         self.well_formed = 0  # well-formed frames in the last decode() (signed or not, known or not)
         self.accepted = 0  # of those, the frames that passed signing (all of them with signing off)
         self.accepted_from: tuple[int, int] | None = None  # sender ids of the last accepted frame
@@ -104,7 +114,10 @@ class PymavlinkCodec:
     def encode(self, msg: m.Message) -> bytes:
         if self.signer is not None:
             self.signer.before_send()
-        data = _ENCODERS[type(msg)](msg).pack(self.mav)
+        cls, values_of = _ENCODERS[type(msg)]
+        values = values_of(msg)
+        packer = self._packers.get(cls)
+        data = packer.pack(values, self.mav) if packer is not None else cls(*values).pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) & 0xFF  # pack() does not count; MAVLink.send() would
         return data
 
@@ -115,6 +128,10 @@ class PymavlinkCodec:
         and its tail discarded, so it cannot swallow the start of the next datagram.
         """
         parser = self._parser
+        if self._lean and not parser.buf:  # a partial frame waiting: the data may continue it
+            pm = lean_mod.parse(data)
+            if pm is not None:
+                return self._decode_one(pm, data)
         raw: list[Any] = []
         try:
             # parse_buffer, without its last parse_char(b"") when the first frame used every
@@ -130,42 +147,59 @@ class PymavlinkCodec:
             self.stats.truncated += 1
             parser.buf, parser.buf_index, parser.expected_length = bytearray(), 0, _MIN_FRAME
         out: list[m.Received] = []
-        stats, frames, signer = self.stats, self.frames, self.signer
         well_formed = accepted = 0
         accepted_from = None
         for pm in raw:
             name = pm._type  # get_type(), without the call
             if name == "BAD_DATA":
-                stats.bad += 1
+                self.stats.bad += 1
                 continue
             well_formed += 1
-            if frames is not None:
-                frames.append(pm._msgbuf)
-            if signer is not None:
-                verdict = signer.check(pm._msgbuf)
-                if verdict is not None:
-                    setattr(stats, verdict, getattr(stats, verdict) + 1)
-                    stats.last_rejected_from = (pm.get_srcSystem(), pm.get_srcComponent())
-                    continue
             header = pm._header
             src = (header.srcSystem, header.srcComponent)
-            self._count_loss(src, header.seq)  # every accepted frame counts, decoded or not
-            accepted += 1  # passed signing (or signing is off): its sender may become a peer
-            accepted_from = (pm._header.srcSystem, pm._header.srcComponent)
-            conv = _DECODERS.get(name)
-            if conv is None:
-                stats.unknown += 1
-                continue
-            try:
-                msg = conv(pm)
-            except (ValueError, ArithmeticError, TypeError, IndexError, AttributeError):
-                stats.malformed += 1
-                continue
-            stats.decoded += 1
-            stats.by_type[name] = stats.by_type.get(name, 0) + 1
-            out.append(m.Received(msg, src[0], src[1], getattr(pm, "time_usec", None)))
+            if self._take(name, pm, pm._msgbuf, src, header.seq, out):
+                accepted += 1  # passed signing (or signing is off): its sender may become a peer
+                accepted_from = src
         self.well_formed, self.accepted, self.accepted_from = well_formed, accepted, accepted_from
         return out
+
+    def _decode_one(self, fields: Any, frame: bytes | bytearray) -> list[m.Received]:
+        """decode() of a datagram that is one lean frame (link.lean.parse gave its fields)."""
+        if type(frame) is not bytes:
+            frame = bytes(frame)  # kept in self.frames: a caller's buffer may be reused
+        out: list[m.Received] = []
+        src = (frame[5], frame[6])  # the header's sender ids; frame[4] is its seq
+        ok = self._take(fields._type, fields, frame, src, frame[4], out)
+        self.well_formed, self.accepted, self.accepted_from = 1, int(ok), src if ok else None
+        return out
+
+    def _take(self, name: str, pm: Any, frame: bytes | bytearray, src: tuple[int, int], seq: int,
+              out: list[m.Received]) -> bool:
+        """One well-formed frame (from either parser): logged, its signature checked, its sequence
+        number counted, and converted into `out` if this system uses it. True if it passed signing."""
+        stats = self.stats
+        if self.frames is not None:
+            self.frames.append(frame)
+        if self.signer is not None:
+            verdict = self.signer.check(frame)
+            if verdict is not None:
+                setattr(stats, verdict, getattr(stats, verdict) + 1)
+                stats.last_rejected_from = src
+                return False
+        self._count_loss(src, seq)  # every accepted frame counts, decoded or not
+        conv = _DECODERS.get(name)
+        if conv is None:
+            stats.unknown += 1
+            return True
+        try:
+            msg = conv(pm)
+        except (ValueError, ArithmeticError, TypeError, IndexError, AttributeError):
+            stats.malformed += 1
+            return True
+        stats.decoded += 1
+        stats.by_type[name] = stats.by_type.get(name, 0) + 1
+        out.append(m.Received(msg, src[0], src[1], getattr(pm, "time_usec", None)))
+        return True
 
     def _count_loss(self, src: tuple[int, int], seq: int) -> None:
         last = self._last_seq.get(src)
@@ -182,12 +216,16 @@ class PymavlinkCodec:
             self.stats.lost -= 1  # a late arrival, counted lost when it was overtaken
 
 
-def _enc_odometry(o: m.Odometry) -> Any:
+# Each _enc_* gives its message's field values in pymavlink's `fieldnames` order (its class's
+# constructor arguments), all of them for a message link.lean packs (it has no defaults).
+Values = tuple[Any, ...]
+
+
+def _enc_odometry(o: m.Odometry) -> Values:
     q = m.yaw_to_quaternion(o.yaw) if o.roll == 0.0 and o.pitch == 0.0 and math.isfinite(o.yaw) \
         else _euler_q(o)
-    return mavlink2.MAVLink_odometry_message(
-        _us(o.time_s), MAV_FRAME_LOCAL_NED, MAV_FRAME_BODY_FRD, o.x, o.y, o.z, q,
-        o.u, o.v, o.w, o.p, o.q, o.r, _COV_UNKNOWN, _COV_UNKNOWN, 0, 0, 0)
+    return (_us(o.time_s), MAV_FRAME_LOCAL_NED, MAV_FRAME_BODY_FRD, o.x, o.y, o.z, q,
+            o.u, o.v, o.w, o.p, o.q, o.r, _COV_UNKNOWN, _COV_UNKNOWN, 0, 0, 0)
 
 
 def _euler_q(o: m.Odometry) -> tuple[float, float, float, float]:
@@ -211,11 +249,10 @@ def _dec_odometry(pm: Any) -> m.Odometry:
                       pm.yawspeed, roll, pitch, pm.rollspeed, pm.pitchspeed)
 
 
-def _enc_target(a: m.ActuatorTarget) -> Any:
+def _enc_target(a: m.ActuatorTarget) -> Values:
     stamp = _int(a.time_usec, U64) if a.time_usec is not None else _us(a.time_s)
     controls = (list(a.controls) + [0.0] * (8 - len(a.controls)))[:8]
-    return mavlink2.MAVLink_set_actuator_control_target_message(
-        stamp, _int(a.group, U8), _int(a.target_system, U8), _int(a.target_component, U8), controls)
+    return (stamp, _int(a.group, U8), _int(a.target_system, U8), _int(a.target_component, U8), controls)
 
 
 def _dec_target(pm: Any) -> m.ActuatorTarget:
@@ -223,18 +260,18 @@ def _dec_target(pm: Any) -> m.ActuatorTarget:
                             pm.target_component, pm.time_usec, pm.group_mlx)
 
 
-def _enc_heartbeat(h: m.Heartbeat) -> Any:
-    return mavlink2.MAVLink_heartbeat_message(_int(h.type, U8), _int(h.autopilot, U8), _int(h.base_mode, U8),
-                                              _int(h.custom_mode, U32), _int(h.system_status, U8), 3)
+def _enc_heartbeat(h: m.Heartbeat) -> Values:
+    return (_int(h.type, U8), _int(h.autopilot, U8), _int(h.base_mode, U8),
+            _int(h.custom_mode, U32), _int(h.system_status, U8), 3)
 
 
 def _dec_heartbeat(pm: Any) -> m.Heartbeat:
     return m.Heartbeat(pm.type, pm.autopilot, pm.base_mode, pm.custom_mode, pm.system_status)
 
 
-def _enc_command(c: m.CommandLong) -> Any:
-    return mavlink2.MAVLink_command_long_message(_int(c.target_system, U8), _int(c.target_component, U8),
-                                                 _int(c.command, U16), _int(c.confirmation, U8), *c.params)
+def _enc_command(c: m.CommandLong) -> Values:
+    return (_int(c.target_system, U8), _int(c.target_component, U8),
+            _int(c.command, U16), _int(c.confirmation, U8), *c.params)
 
 
 def _dec_command(pm: Any) -> m.CommandLong:
@@ -242,17 +279,17 @@ def _dec_command(pm: Any) -> m.CommandLong:
     return m.CommandLong(pm.command, params, pm.target_system, pm.target_component, pm.confirmation)
 
 
-def _enc_ack(a: m.CommandAck) -> Any:
-    return mavlink2.MAVLink_command_ack_message(_int(a.command, U16), _int(a.result, U8), 0, 0,
-                                                _int(a.target_system, U8), _int(a.target_component, U8))
+def _enc_ack(a: m.CommandAck) -> Values:
+    return (_int(a.command, U16), _int(a.result, U8), 0, 0,
+            _int(a.target_system, U8), _int(a.target_component, U8))
 
 
 def _dec_ack(pm: Any) -> m.CommandAck:
     return m.CommandAck(pm.command, pm.result, pm.target_system, pm.target_component)
 
 
-def _enc_statustext(s: m.StatusText) -> Any:
-    return mavlink2.MAVLink_statustext_message(_int(s.severity, U8), s.text.encode()[:50], 0, 0)
+def _enc_statustext(s: m.StatusText) -> Values:
+    return (_int(s.severity, U8), s.text.encode()[:50], 0, 0)
 
 
 def _dec_statustext(pm: Any) -> m.StatusText:
@@ -260,9 +297,8 @@ def _dec_statustext(pm: Any) -> m.StatusText:
     return m.StatusText(pm.severity, text.rstrip("\x00"))
 
 
-def _enc_attitude(a: m.Attitude) -> Any:
-    return mavlink2.MAVLink_attitude_message(_ms(a.time_s), a.roll, a.pitch, a.yaw,
-                                             a.rollspeed, a.pitchspeed, a.yawspeed)
+def _enc_attitude(a: m.Attitude) -> Values:
+    return (_ms(a.time_s), a.roll, a.pitch, a.yaw, a.rollspeed, a.pitchspeed, a.yawspeed)
 
 
 def _dec_attitude(pm: Any) -> m.Attitude:
@@ -270,21 +306,20 @@ def _dec_attitude(pm: Any) -> m.Attitude:
                       pm.pitchspeed, pm.yawspeed)
 
 
-def _enc_local(p: m.LocalPositionNed) -> Any:
-    return mavlink2.MAVLink_local_position_ned_message(_ms(p.time_s), p.x, p.y, p.z, p.vx, p.vy, p.vz)
+def _enc_local(p: m.LocalPositionNed) -> Values:
+    return (_ms(p.time_s), p.x, p.y, p.z, p.vx, p.vy, p.vz)
 
 
 def _dec_local(pm: Any) -> m.LocalPositionNed:
     return m.LocalPositionNed(pm.time_boot_ms * 1e-3, pm.x, pm.y, pm.z, pm.vx, pm.vy, pm.vz)
 
 
-def _enc_global(g: m.GlobalPosition) -> Any:
+def _enc_global(g: m.GlobalPosition) -> Values:
     # hdg: cdeg in 0..35999, UINT16_MAX if unknown (the spec's): a non-finite heading is unknown.
     hdg = round(math.degrees(g.heading % (2 * math.pi)) * 100) % 36000 if math.isfinite(g.heading) else U16[1]
-    return mavlink2.MAVLink_global_position_int_message(
-        _ms(g.time_s), _int(g.lat_deg * 1e7, I32), _int(g.lon_deg * 1e7, I32), _int(g.alt_m * 1e3, I32),
-        _int(g.relative_alt_m * 1e3, I32), _int(g.vx * 100, I16), _int(g.vy * 100, I16),
-        _int(g.vz * 100, I16), hdg)
+    return (_ms(g.time_s), _int(g.lat_deg * 1e7, I32), _int(g.lon_deg * 1e7, I32), _int(g.alt_m * 1e3, I32),
+            _int(g.relative_alt_m * 1e3, I32), _int(g.vx * 100, I16), _int(g.vy * 100, I16),
+            _int(g.vz * 100, I16), hdg)
 
 
 def _dec_global(pm: Any) -> m.GlobalPosition:
@@ -293,12 +328,12 @@ def _dec_global(pm: Any) -> m.GlobalPosition:
                             math.radians(pm.hdg / 100))
 
 
-def _enc_sys_status(s: m.SysStatus) -> Any:
+def _enc_sys_status(s: m.SysStatus) -> Values:
     # voltage: UINT16_MAX is "unknown", so a known voltage saturates one below it
     volt = 0xFFFF if math.isnan(s.voltage_v) else _int(s.voltage_v * 1000, (0, 0xFFFE))
-    return mavlink2.MAVLink_sys_status_message(0, 0, 0, _int(s.load_percent * 10, (0, 1000)), volt, -1, -1,
-                                               _int(s.drop_rate_comm_percent * 100, (0, 10000)),
-                                               _u16(s.errors_comm), *(_u16(c) for c in s.errors_count))
+    return (0, 0, 0, _int(s.load_percent * 10, (0, 1000)), volt, -1, -1,
+            _int(s.drop_rate_comm_percent * 100, (0, 10000)),
+            _u16(s.errors_comm), *(_u16(c) for c in s.errors_count))
 
 
 def _u16(count: int) -> int:
@@ -311,10 +346,10 @@ def _dec_sys_status(pm: Any) -> m.SysStatus:
                        (pm.errors_count1, pm.errors_count2, pm.errors_count3, pm.errors_count4))
 
 
-def _enc_servo(s: m.ServoOutputRaw) -> Any:
+def _enc_servo(s: m.ServoOutputRaw) -> Values:
     pwm = [_int(x, U16) for x in s.pwm_us[:8]] + [0] * (8 - len(s.pwm_us))
     # time_usec is a uint32 here: a clock that wraps (after 71.6 min), as _ms's does
-    return mavlink2.MAVLink_servo_output_raw_message(_us(s.time_s) & 0xFFFFFFFF, 0, *pwm)
+    return (_us(s.time_s) & 0xFFFFFFFF, 0, *pwm)
 
 
 def _dec_servo(pm: Any) -> m.ServoOutputRaw:
@@ -322,10 +357,10 @@ def _dec_servo(pm: Any) -> m.ServoOutputRaw:
     return m.ServoOutputRaw(pm.time_usec * 1e-6, pwm)
 
 
-def _enc_outputs(a: m.ActuatorOutputs) -> Any:
+def _enc_outputs(a: m.ActuatorOutputs) -> Values:
     values = (list(a.outputs) + [0.0] * (32 - len(a.outputs)))[:32]
     active = _int((1 << len(a.outputs)) - 1, U32)
-    return mavlink2.MAVLink_actuator_output_status_message(_us(a.time_s), active, values)
+    return (_us(a.time_s), active, values)
 
 
 def _dec_outputs(pm: Any) -> m.ActuatorOutputs:
@@ -333,11 +368,20 @@ def _dec_outputs(pm: Any) -> m.ActuatorOutputs:
     return m.ActuatorOutputs(pm.time_usec * 1e-6, tuple(pm.actuator[:n]))
 
 
-_ENCODERS: dict[type, Callable[[Any], Any]] = {
-    m.Odometry: _enc_odometry, m.ActuatorTarget: _enc_target, m.Heartbeat: _enc_heartbeat,
-    m.CommandLong: _enc_command, m.CommandAck: _enc_ack, m.StatusText: _enc_statustext,
-    m.Attitude: _enc_attitude, m.LocalPositionNed: _enc_local, m.GlobalPosition: _enc_global,
-    m.SysStatus: _enc_sys_status, m.ServoOutputRaw: _enc_servo, m.ActuatorOutputs: _enc_outputs,
+# message type -> (pymavlink class, field values); link.lean packs the classes it has a layout for
+_ENCODERS: dict[type, tuple[type[Any], Callable[[Any], Values]]] = {
+    m.Odometry: (mavlink2.MAVLink_odometry_message, _enc_odometry),
+    m.ActuatorTarget: (mavlink2.MAVLink_set_actuator_control_target_message, _enc_target),
+    m.Heartbeat: (mavlink2.MAVLink_heartbeat_message, _enc_heartbeat),
+    m.CommandLong: (mavlink2.MAVLink_command_long_message, _enc_command),
+    m.CommandAck: (mavlink2.MAVLink_command_ack_message, _enc_ack),
+    m.StatusText: (mavlink2.MAVLink_statustext_message, _enc_statustext),
+    m.Attitude: (mavlink2.MAVLink_attitude_message, _enc_attitude),
+    m.LocalPositionNed: (mavlink2.MAVLink_local_position_ned_message, _enc_local),
+    m.GlobalPosition: (mavlink2.MAVLink_global_position_int_message, _enc_global),
+    m.SysStatus: (mavlink2.MAVLink_sys_status_message, _enc_sys_status),
+    m.ServoOutputRaw: (mavlink2.MAVLink_servo_output_raw_message, _enc_servo),
+    m.ActuatorOutputs: (mavlink2.MAVLink_actuator_output_status_message, _enc_outputs),
 }
 _DECODERS: dict[str, Callable[[Any], Any]] = {
     "ODOMETRY": _dec_odometry, "SET_ACTUATOR_CONTROL_TARGET": _dec_target,

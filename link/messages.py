@@ -30,6 +30,13 @@ MAV_SEVERITY_NOTICE = 5
 MAV_SEVERITY_INFO = 6
 
 
+# The per-step messages (Odometry, Attitude, LocalPositionNed, ActuatorTarget) are named
+# tuples, the others frozen dataclasses: both immutable and read by name, but a named tuple is
+# built in 0.4 us where a frozen dataclass of ODOMETRY's 13 fields took 2.5 us, and each step
+# builds two on each side. (A named tuple compares equal to any tuple of the same values, so
+# compare messages of one type only.)
+
+
 @dataclass(frozen=True, slots=True)
 class Heartbeat:
     type: int
@@ -43,8 +50,7 @@ class Heartbeat:
         return bool(self.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
 
 
-@dataclass(frozen=True, slots=True)
-class Odometry:
+class Odometry(NamedTuple):
     """ODOMETRY: pose in local NED, velocities and rates in the body frame (FRD)."""
 
     time_s: float
@@ -62,8 +68,7 @@ class Odometry:
     q: float = 0.0  # rad/s
 
 
-@dataclass(frozen=True, slots=True)
-class Attitude:
+class Attitude(NamedTuple):
     time_s: float
     roll: float  # rad
     pitch: float  # rad
@@ -73,8 +78,7 @@ class Attitude:
     yawspeed: float  # rad/s
 
 
-@dataclass(frozen=True, slots=True)
-class LocalPositionNed:
+class LocalPositionNed(NamedTuple):
     time_s: float
     x: float  # m
     y: float  # m
@@ -121,8 +125,7 @@ class ActuatorOutputs:
     outputs: tuple[float, ...]
 
 
-@dataclass(frozen=True, slots=True)
-class ActuatorTarget:
+class ActuatorTarget(NamedTuple):
     """SET_ACTUATOR_CONTROL_TARGET: normalized controls, group 0; time echoes the state's."""
 
     time_s: float
