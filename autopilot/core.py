@@ -103,9 +103,10 @@ class AutopilotCore:
             self.estimator.reset()
 
     def step(self, meas: Measurement) -> tuple[float, float]:
-        ref = self.reference(meas.t)
-        dt = self._dt_first if self._t_prev is None else meas.t - self._t_prev
-        self._t_prev = meas.t
+        t, t_prev = meas.t, self._t_prev
+        ref = self.reference(t)
+        dt = self._dt_first if t_prev is None else t - t_prev
+        self._t_prev = t
         psi = unwrap_yaw(meas.psi, self._psi_prev)
         if psi != meas.psi:
             meas = replace(meas, psi=psi)
@@ -114,9 +115,9 @@ class AutopilotCore:
             meas = self.estimator(meas, dt)
         alpha_s, alpha_b = self.controller.update(meas, ref, dt)
         alpha_s, alpha_b, self.saturated = saturate(alpha_s, alpha_b, self.rudder_limit)
-        self.last = TraceRow(meas.t, meas.y, meas.psi, ref.y_d, ref.psi_d, meas.y - ref.y_d,
-                     meas.psi - ref.psi_d, alpha_s, alpha_b)
-        self._rows.extend(self.last)
+        y, y_d, psi_d = meas.y, ref.y_d, ref.psi_d
+        self.last = row = TraceRow(t, y, psi, y_d, psi_d, y - y_d, psi - psi_d, alpha_s, alpha_b)
+        self._rows.extend(row)
         return alpha_s, alpha_b
 
     def trace(self) -> dict[str, np.ndarray]:

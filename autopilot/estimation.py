@@ -13,7 +13,6 @@ a backward difference through a first-order low-pass (backward Euler) of time co
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 from autopilot.controllers.base import GainError, Measurement
 
@@ -50,4 +49,4 @@ class AccelerationEstimator:
         self.psidd.reset()
 
     def __call__(self, meas: Measurement, dt: float) -> Measurement:
-        return replace(meas, ydd=self.ydd.update(meas.ydot, dt), psidd=self.psidd.update(meas.r, dt))
+        return meas.with_accelerations(self.ydd.update(meas.ydot, dt), self.psidd.update(meas.r, dt))

@@ -5,16 +5,18 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 
 class ReferenceError(ValueError):
     """A reference that cannot be flown as configured."""
 
 
-@dataclass(frozen=True, slots=True)
-class ReferenceSample:
-    """Desired sway position (m) and heading (rad) with their time derivatives."""
+class ReferenceSample(NamedTuple):
+    """Desired sway position (m) and heading (rad) with their time derivatives.
+
+    A named tuple (immutable, read by name) rather than a frozen dataclass: one is built every
+    control step, and a frozen dataclass's construction costs three times as much."""
 
     y_d: float
     ydot_d: float
@@ -53,16 +55,13 @@ class SineReference:
             )
 
     def __call__(self, t: float) -> ReferenceSample:
-        sy, cy = math.sin(self.w_y * t), math.cos(self.w_y * t)
-        sp, cp = math.sin(self.w_psi * t), math.cos(self.w_psi * t)
-        return ReferenceSample(
-            y_d=self.a_y * sy,
-            ydot_d=self.a_y * self.w_y * cy,
-            ydd_d=-self.a_y * self.w_y**2 * sy,
-            psi_d=self.a_psi * sp,
-            psidot_d=self.a_psi * self.w_psi * cp,
-            psidd_d=-self.a_psi * self.w_psi**2 * sp,
-        )
+        a_y, w_y, a_psi, w_psi = self.a_y, self.w_y, self.a_psi, self.w_psi
+        sy, cy = math.sin(w_y * t), math.cos(w_y * t)
+        sp, cp = math.sin(w_psi * t), math.cos(w_psi * t)
+        # positional, in field order (y_d, ydot_d, ydd_d, psi_d, psidot_d, psidd_d): once a step,
+        # and keywords make the construction nearly twice as slow
+        return ReferenceSample(a_y * sy, a_y * w_y * cy, -a_y * w_y**2 * sy,
+                               a_psi * sp, a_psi * w_psi * cp, -a_psi * w_psi**2 * sp)
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,10 +88,9 @@ class AlignedSineReference:
         s, c = math.sin(w * t), math.cos(w * t)
         g, g1, g2 = a * w * c / u, -a * w * w * s / u, -a * w**3 * c / u  # g = ydot_d / u
         k = 1.0 + g * g
-        return ReferenceSample(
-            y_d=a * s, ydot_d=a * w * c, ydd_d=-a * w * w * s,
-            psi_d=math.atan(g), psidot_d=g1 / k, psidd_d=g2 / k - 2.0 * g * g1 * g1 / (k * k),
-        )
+        # y_d, ydot_d, ydd_d, psi_d, psidot_d, psidd_d (positional, as in SineReference)
+        return ReferenceSample(a * s, a * w * c, -a * w * w * s,
+                               math.atan(g), g1 / k, g2 / k - 2.0 * g * g1 * g1 / (k * k))
 
 
 PAPER_REFERENCE = SineReference()

@@ -28,7 +28,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from autopilot.controllers.base import Errors, GainError, Measurement, check_positive, saturate
+from autopilot.controllers.base import (
+    Errors,
+    GainError,
+    Measurement,
+    check_positive,
+    saturate,
+    tracking_errors,
+)
 from autopilot.controllers.feedback_linearization import COS_PSI_MIN, FeedbackLinearization
 from autopilot.reference import ReferenceSample
 from link.coefficients import Coefficients
@@ -38,6 +45,8 @@ log = logging.getLogger(__name__)
 N_PARAMS = 8
 P_NAMES = tuple(f"p_hat/{i}" for i in range(1, N_PARAMS + 1))
 """Telemetry names of the estimates, the paper's p1 .. p8."""
+GAMMA_NAMES = tuple(f"gamma/{i}" for i in range(1, N_PARAMS + 1))
+"""Telemetry names of diag Gamma, per parameter."""
 
 
 class MissingAccelerationError(ValueError):
@@ -166,12 +175,12 @@ class Design:
 
 def error_lyapunov(design: Design, err: Errors) -> float:
     """X^T P X of eq (36), X = (e_y, e_y', e_psi, e_psi'): the part a controller can compute."""
-    return _xpx(design.channel_p(), err)
+    return _xpx(design.channel_p(), err.e_y, err.e_ydot, err.e_psi, err.e_psidot)
 
 
-def _xpx(pch: tuple[tuple[float, float, float], tuple[float, float, float]], err: Errors) -> float:
+def _xpx(pch: tuple[tuple[float, float, float], tuple[float, float, float]],
+         ey: float, eyd: float, ep: float, epd: float) -> float:
     (a11, a12, a22), (b11, b12, b22) = pch
-    ey, eyd, ep, epd = err.e_y, err.e_ydot, err.e_psi, err.e_psidot
     return (a11 * ey * ey + 2.0 * a12 * ey * eyd + a22 * eyd * eyd
             + b11 * ep * ep + 2.0 * b12 * ep * epd + b22 * epd * epd)
 
@@ -283,6 +292,10 @@ class AdaptiveComputedTorque:
     """
 
     name = "adaptive"
+    # The names of terms(), fixed per class (its values are _term_values()): formatting them each
+    # step, as a dict of f-strings, cost more than the law's own update.
+    TERM_NAMES: tuple[str, ...] = (*P_NAMES, *GAMMA_NAMES, "mu", "nu", "Y/y", "Y/psi", "V",
+                                   "saturated", "adapting")
 
     def __init__(self, nominal: Coefficients, *, lambda1: float = PAPER_LAMBDA1,
                  lambda2: float = PAPER_LAMBDA2, phi: float | Sequence[float] = PAPER_PHI,
@@ -336,8 +349,9 @@ class AdaptiveComputedTorque:
                 f"form={d.form.value!r}, gamma={self.gamma}, u={self.u}, rudder_limit={self.rudder_limit}, "
                 f"scheme={self.scheme.value!r})")
 
-    def gains(self, err: Errors) -> tuple[float, ...]:
-        """diag Gamma for this period; fixed here, scheduled by the fuzzy subclass (eq 46)."""
+    def gains(self, e_y: float, e_psi: float) -> tuple[float, ...]:
+        """diag Gamma for this period from the errors of eqs (19)-(20); fixed here, scheduled by
+        the fuzzy subclass (eq 46)."""
         return self.gamma
 
     @property
@@ -348,25 +362,22 @@ class AdaptiveComputedTorque:
     def update(self, meas: Measurement, ref: ReferenceSample, dt: float) -> tuple[float, float]:
         if not dt >= 0.0:
             raise ValueError(f"control period dt must be >= 0 s, got {dt}")
-        err = Errors.of(meas, ref)
-        self._mu, self._nu = self._fl.outer_loop(err, ref)  # eqs (21)-(22), corrected
-        c = math.cos(meas.psi)
+        e_y, e_ydot, e_psi, e_psidot = tracking_errors(meas, ref)  # eqs (19)-(20), plain floats
+        mu, nu = self._mu, self._nu = self._fl.outer_loop(e_y, e_ydot, e_psi, e_psidot, ref)  # (21)-(22)
+        psi, v, r = meas.psi, meas.v, meas.r
+        c = math.cos(psi)
         c = math.copysign(COS_PSI_MIN, c) if abs(c) < COS_PSI_MIN else c
-        vrs = meas.v * meas.r * math.sin(meas.psi)
-        alpha_s, alpha_b = rudders(self.p_hat, (self._mu + vrs) / c, meas.v, meas.r, self._nu)  # (29)-(30)
-        alpha_s, alpha_b = self._limit(alpha_s, alpha_b)
+        vrs = v * r * math.sin(psi)
+        alpha_s, alpha_b = rudders(self.p_hat, (mu + vrs) / c, v, r, nu)  # (29)-(30)
+        alpha_s, alpha_b, self._saturated = saturate(alpha_s, alpha_b, self.rudder_limit)
         (c0y, c1y), (c0p, c1p) = self._c
-        self._y1 = c0y * err.e_y + c1y * err.e_ydot  # eq (35)
-        self._y2 = c0p * err.e_psi + c1p * err.e_psidot
-        self._v = _xpx(self._pch, err)  # V of eq (36) without the p_tilde part
-        self._gains = self.gains(err)
+        self._y1 = c0y * e_y + c1y * e_ydot  # eq (35)
+        self._y2 = c0p * e_psi + c1p * e_psidot
+        self._v = _xpx(self._pch, e_y, e_ydot, e_psi, e_psidot)  # V of eq (36) without the p_tilde part
+        self._gains = self.gains(e_y, e_psi)
         self._adapting = self._may_adapt(meas)
         if self._adapting:
             self._adapt(meas, c, vrs, dt)
-        return alpha_s, alpha_b
-
-    def _limit(self, alpha_s: float, alpha_b: float) -> tuple[float, float]:
-        alpha_s, alpha_b, self._saturated = saturate(alpha_s, alpha_b, self.rudder_limit)
         return alpha_s, alpha_b
 
     def _may_adapt(self, meas: Measurement) -> bool:
@@ -391,27 +402,28 @@ class AdaptiveComputedTorque:
             return
         # H_hat^-1 = cos psi / det * [[-p8, -p4], [-p5 / cos psi, -p1 / cos psi]]
         h11, h12, h21, h22 = -p[7] * c / det, -p[3] * c / det, -p[4] / det, -p[0] / det
+        v, r, psidd = meas.v, meas.r, meas.psidd
         w1 = (meas.ydd + vrs) / c  # regressor W at measured accelerations, eq (33)
-        wa = (w1, meas.v, meas.r, -meas.psidd)  # row 1 of W (p1..p4), row 2 is (-w1, v, r, psidd)
-        wb = (-w1, meas.v, meas.r, meas.psidd)
+        w = (w1, v, r, -psidd, -w1, v, r, psidd)  # W's rows: (p1..p4) of alpha_s, (p5..p8) of alpha_b
         z1, z2 = self._y1, self._y2
         if self.scheme is UpdateScheme.SEMI_IMPLICIT:
-            z1, z2 = self._implicit_in_update(h11, h12, h21, h22, wa, wb, g, dt)
-        zeta_a = h11 * z1 + h21 * z2  # H_hat^-T z
+            z1, z2 = self._implicit_in_update(h11, h12, h21, h22, w, g, dt)
+        zeta_a = h11 * z1 + h21 * z2  # H_hat^-T z, one entry per row of W
         zeta_b = h12 * z1 + h22 * z2
         lo, hi = self.box.lower, self.box.upper
-        for i in range(4):
-            p[i] = min(hi[i], max(lo[i], p[i] + dt * g[i] * wa[i] * zeta_a))
-            j = i + 4
-            p[j] = min(hi[j], max(lo[j], p[j] + dt * g[j] * wb[i] * zeta_b))
+        for i, w_i in enumerate(w):
+            x = p[i] + dt * g[i] * w_i * (zeta_a if i < 4 else zeta_b)
+            x = x if x > lo[i] else lo[i]  # min(hi, max(lo, x)), the projection, without two calls
+            p[i] = x if x < hi[i] else hi[i]
 
     def _implicit_in_update(self, h11: float, h12: float, h21: float, h22: float,
-                            wa: tuple[float, ...], wb: tuple[float, ...], g: tuple[float, ...],
-                            dt: float) -> tuple[float, float]:
+                            w: tuple[float, ...], g: tuple[float, ...], dt: float) -> tuple[float, float]:
         """z = S^-1 Y_k, S = I + dt^2 diag(c1) G Gamma G^T, G Gamma G^T = Hi diag(qa, qb) Hi^T."""
         (_, c1y), (_, c1p) = self._c
-        qa = sum(g[i] * wa[i] * wa[i] for i in range(4))
-        qb = sum(g[i + 4] * wb[i] * wb[i] for i in range(4))
+        # qa, qb: each row of W squared, weighted by Gamma, summed in order (written out: sum()
+        # over a generator costs more than the arithmetic)
+        qa = g[0] * w[0] * w[0] + g[1] * w[1] * w[1] + g[2] * w[2] * w[2] + g[3] * w[3] * w[3]
+        qb = g[4] * w[4] * w[4] + g[5] * w[5] * w[5] + g[6] * w[6] * w[6] + g[7] * w[7] * w[7]
         m11 = h11 * h11 * qa + h12 * h12 * qb
         m12 = h11 * h21 * qa + h12 * h22 * qb
         m22 = h21 * h21 * qa + h22 * h22 * qb
@@ -422,8 +434,9 @@ class AdaptiveComputedTorque:
 
     def terms(self) -> dict[str, float]:
         """Telemetry. "V" is X^T P X only: the p_tilde part of eq (36) needs the truth (lyapunov())."""
-        out = dict(zip(P_NAMES, self.p_hat, strict=True))
-        out.update({f"gamma/{i}": g for i, g in enumerate(self._gains, start=1)})
-        out.update({"mu": self._mu, "nu": self._nu, "Y/y": self._y1, "Y/psi": self._y2, "V": self._v,
-                    "saturated": float(self._saturated), "adapting": float(self._adapting)})
-        return out
+        return dict(zip(self.TERM_NAMES, self._term_values(), strict=True))
+
+    def _term_values(self) -> tuple[float, ...]:
+        """The values of TERM_NAMES, in order."""
+        return (*self.p_hat, *self._gains, self._mu, self._nu, self._y1, self._y2, self._v,
+                float(self._saturated), float(self._adapting))

@@ -32,6 +32,13 @@ class Measurement:
     ydd: float = math.nan
     psidd: float = math.nan
 
+    def with_accelerations(self, ydd: float, psidd: float) -> Measurement:
+        """This measurement with ydd, psidd set: dataclasses.replace(self, ydd=.., psidd=..).
+
+        Once a step (AccelerationEstimator): replace scans the fields on every call and costs
+        twice a construction. A field added above must be passed on here too."""
+        return Measurement(self.t, self.y, self.psi, self.v, self.r, self.ydot, ydd, psidd)
+
 
 @dataclass(frozen=True, slots=True)
 class Errors:
@@ -44,12 +51,13 @@ class Errors:
 
     @classmethod
     def of(cls, meas: Measurement, ref: ReferenceSample) -> Errors:
-        return cls(
-            e_y=meas.y - ref.y_d,
-            e_ydot=meas.ydot - ref.ydot_d,
-            e_psi=meas.psi - ref.psi_d,
-            e_psidot=meas.r - ref.psidot_d,
-        )
+        return cls(*tracking_errors(meas, ref))
+
+
+def tracking_errors(meas: Measurement, ref: ReferenceSample) -> tuple[float, float, float, float]:
+    """(e_y, e_ydot, e_psi, e_psidot) of eqs (19)-(20) as plain floats: the laws' per-step path
+    uses these, since building an Errors costs more than the arithmetic it carries."""
+    return meas.y - ref.y_d, meas.ydot - ref.ydot_d, meas.psi - ref.psi_d, meas.r - ref.psidot_d
 
 
 class Controller(Protocol):

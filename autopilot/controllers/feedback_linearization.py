@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from autopilot.controllers.base import Errors, GainError, Measurement, check_positive
+from autopilot.controllers.base import GainError, Measurement, check_positive, tracking_errors
 from autopilot.reference import ReferenceSample
 from link.coefficients import Coefficients
 
@@ -49,11 +49,13 @@ class FeedbackLinearization:
     def __repr__(self) -> str:
         return f"FeedbackLinearization(lambda1={self.lambda1}, lambda2={self.lambda2}, u={self.u})"
 
-    def outer_loop(self, err: Errors, ref: ReferenceSample) -> tuple[float, float]:
-        """mu, nu of eqs (21)-(22), second derivatives of the reference corrected."""
+    def outer_loop(self, e_y: float, e_ydot: float, e_psi: float, e_psidot: float,
+                   ref: ReferenceSample) -> tuple[float, float]:
+        """mu, nu of eqs (21)-(22), second derivatives of the reference corrected; the errors are
+        those of eqs (19)-(20) (base.tracking_errors)."""
         l1, l2 = self.lambda1, self.lambda2
-        mu = ref.ydd_d - 2.0 * l1 * err.e_ydot - l1 * l1 * err.e_y
-        nu = ref.psidd_d - 2.0 * l2 * err.e_psidot - l2 * l2 * err.e_psi
+        mu = ref.ydd_d - 2.0 * l1 * e_ydot - l1 * l1 * e_y
+        nu = ref.psidd_d - 2.0 * l2 * e_psidot - l2 * l2 * e_psi
         return mu, nu
 
     def invert(self, meas: Measurement, mu: float, nu: float) -> tuple[float, float]:
@@ -70,7 +72,7 @@ class FeedbackLinearization:
         return (self._bi11 * f1 + self._bi12 * f2) / u2, (self._bi21 * f1 + self._bi22 * f2) / u2
 
     def update(self, meas: Measurement, ref: ReferenceSample, dt: float) -> tuple[float, float]:
-        self._mu, self._nu = self.outer_loop(Errors.of(meas, ref), ref)
+        self._mu, self._nu = self.outer_loop(*tracking_errors(meas, ref), ref)
         return self.invert(meas, self._mu, self._nu)
 
     def terms(self) -> dict[str, float]:

@@ -26,7 +26,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from autopilot.controllers.adaptive import PAPER_GAMMA, AdaptiveComputedTorque
-from autopilot.controllers.base import Errors
 from link.coefficients import Coefficients
 
 INPUT_LABELS = ("NB", "NS", "ZE", "PS", "PB")
@@ -151,7 +150,8 @@ class FuzzyGain:
     inputs: InputSets
     outputs: Singletons = DEFAULT_SINGLETONS
     rules: RuleBase = PAPER_RULES
-    # (lo, hi, singleton values, ((left, peak, right, output index), ...)): the hot path's floats
+    # (lo, hi, ((singleton, ((left, peak, right), ...)), ...)): per output in order, the sets of
+    # the rules concluding it, in rule order; the hot path's floats
     _plan: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -163,9 +163,11 @@ class FuzzyGain:
                 raise RuleBaseError(f"rule ({lin} -> {lout}) names unknown output {lout!r}; "
                                     f"known: {self.outputs.labels}")
         self._check_coverage()
-        rules = tuple((t.left, t.peak, t.right, self.outputs.labels.index(lout))
-                      for t, lout in ((self.inputs[lin], lout) for lin, lout in self.rules.rules))
-        object.__setattr__(self, "_plan", (*self.inputs.universe, self.outputs.values, rules))
+        outputs = tuple(
+            (value, tuple((t.left, t.peak, t.right) for t in
+                          (self.inputs[lin] for lin, lout in self.rules.rules if lout == label)))
+            for label, value in zip(self.outputs.labels, self.outputs.values, strict=True))
+        object.__setattr__(self, "_plan", (*self.inputs.universe, outputs))
 
     def _check_coverage(self) -> None:
         # The total firing strength is piecewise linear with kinks only at set corners, so it is
@@ -179,17 +181,19 @@ class FuzzyGain:
 
     def __call__(self, e: float) -> float:
         """gamma(e): clamp, fuzzify (triangles), max-aggregate per singleton, centroid."""
-        lo, hi, values, rules = self._plan
+        lo, hi, outputs = self._plan
         e = lo if e < lo else hi if e > hi else e  # clamp: the outer sets act as shoulders
-        heights = [0.0] * len(values)
-        for a, b, c, k in rules:
-            mu = _degree(e, a, b, c)
-            if mu > heights[k]:
-                heights[k] = mu  # max aggregation of rules with the same conclusion
         num = den = 0.0
-        for h, v in zip(heights, values, strict=True):
-            num += h * v
-            den += h
+        for value, sets in outputs:
+            h = 0.0  # max aggregation of the rules concluding this singleton
+            for a, b, c in sets:
+                if not (e < a or e > c):  # _degree's own test: off the support (most) it is 0
+                    mu = _degree(e, a, b, c)
+                    if mu > h:
+                        h = mu
+            if h:  # a singleton no rule fires for adds exactly 0 to both sums
+                num += h * value
+                den += h
         return num / den  # weighted mean of singletons; den > 0 by _check_coverage
 
 
@@ -205,6 +209,7 @@ class FuzzyAdaptiveComputedTorque(AdaptiveComputedTorque):
     """
 
     name = "fuzzy_adaptive"
+    TERM_NAMES = (*AdaptiveComputedTorque.TERM_NAMES, "gamma/y", "gamma/psi")
 
     def __init__(self, nominal: Coefficients, *, gain_y: FuzzyGain | None = None,
                  gain_psi: FuzzyGain | None = None, **kwargs: Any) -> None:
@@ -212,8 +217,8 @@ class FuzzyAdaptiveComputedTorque(AdaptiveComputedTorque):
         self.gain_psi = FuzzyGain(DEFAULT_SETS_PSI) if gain_psi is None else gain_psi
         super().__init__(nominal, **kwargs)
 
-    def gains(self, err: Errors) -> tuple[float, ...]:
-        g_y, g_psi = self.gain_y(err.e_y), self.gain_psi(err.e_psi)  # eq (46), per channel
+    def gains(self, e_y: float, e_psi: float) -> tuple[float, ...]:
+        g_y, g_psi = self.gain_y(e_y), self.gain_psi(e_psi)  # eq (46), per channel
         return (g_y, g_y, g_y, g_y, g_psi, g_psi, g_psi, g_psi)
 
     @property
@@ -222,7 +227,6 @@ class FuzzyAdaptiveComputedTorque(AdaptiveComputedTorque):
         g = self.gamma_current
         return g[0], g[4]
 
-    def terms(self) -> dict[str, float]:
-        out = super().terms()
-        out["gamma/y"], out["gamma/psi"] = self.gamma_channels
-        return out
+    def _term_values(self) -> tuple[float, ...]:
+        g = self._gains
+        return (*super()._term_values(), g[0], g[4])  # gamma/y, gamma/psi (gamma_channels)
