@@ -7,7 +7,7 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -15,12 +15,14 @@ from autopilot.config import OPTIONS, Settings
 from autopilot.core import AutopilotCore
 from autopilot.loop import ControlLoop
 from autopilot.summary import format_summary, tracking_summary, write_summary
-from autopilot.telemetry import Telemetry
 from link.clock import WALL
 from link.description import add_preset_arguments, layered
 from link.endpoint import Endpoint
 from link.process import EXIT_OK, OneLineParser, Stop, run_main
 from link.signing import add_signing_args, signing_from
+
+if TYPE_CHECKING:
+    from autopilot.telemetry import Telemetry
 
 
 def default_run_dir() -> Path:
@@ -70,6 +72,8 @@ def link_summary(loop: ControlLoop, wall: float) -> dict[str, Any]:
     intervals = np.array(h.step_intervals) if h.step_intervals else np.zeros(1)
     return {**loop.link.stats,
             "mean_step_ms": round(1e3 * float(intervals.mean()), 4),
+            # the control phase's rate: what a run's steps cost, without start-up and arming
+            "control_steps_per_s": round(1.0 / float(intervals.mean()), 1) if intervals.mean() > 0 else 0.0,
             "p99_step_ms": round(1e3 * float(np.percentile(intervals, 99)), 4),
             "mean_compute_us": round(1e6 * h.compute_s / max(h.steps, 1), 2),
             "wall_s": round(wall, 3)}
@@ -89,6 +93,10 @@ def finish(settings: Settings, run_dir: Path, loop: ControlLoop, wall: float) ->
 
 
 def open_telemetry(args: argparse.Namespace, run_dir: Path) -> Telemetry:
+    # Imported here, once the link is open: rerun's import takes 0.7 s, and a vehicle's
+    # heartbeat sent meanwhile waits in the bound socket instead of being refused.
+    from autopilot.telemetry import Telemetry
+
     rrd = None if args.no_recording else run_dir / "autopilot.rrd"
     tel = Telemetry(rrd, spawn_viewer=args.viewer, connect_url=args.viewer_url,
                     recording_name=run_dir.name)
@@ -103,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
         core = settings.core()
         run_dir = args.run_dir or default_run_dir()
         with Endpoint(args.connect, args.system, args.component, tlog=args.tlog, signing=signing_from(args),
-                      faults=settings.faults, stop=stop) as link:
+                      faults=settings.faults, stop=stop, wait=settings.wait) as link:
             # Created once the link is open: a refused start leaves no empty run directory.
             run_dir.mkdir(parents=True, exist_ok=True)
             with open_telemetry(args, run_dir) as tel:

@@ -37,6 +37,7 @@ from autopilot.loop import LoopConfig
 from autopilot.reference import REFERENCES, ReferenceName
 from link.coefficients import PAPER, Coefficients
 from link.description import RUDDERS, Rudders
+from link.endpoint import WAIT, WaitConfig
 from link.faults import FAULTS, FaultSpec, faults_from
 from link.options import OptionError, Options, Section, Table, build, opt
 
@@ -134,7 +135,7 @@ class RunConfig:
 CONTROL = Section("control", ControllerSettings)
 RUN = Section("run", RunConfig)
 LOOP = Section("loop", LoopConfig)
-OPTIONS = Options(CONTROL, RUN, LOOP, RUDDERS, FAULTS)
+OPTIONS = Options(CONTROL, RUN, LOOP, RUDDERS, FAULTS, WAIT)
 
 
 @dataclass(frozen=True, slots=True)
@@ -146,12 +147,14 @@ class Settings:
     loop: LoopConfig
     rudders: Rudders
     faults: FaultSpec | None
+    wait: WaitConfig
 
     @classmethod
     def from_tables(cls, tables: Mapping[str, Table]) -> Settings:
         return cls(build(ControllerSettings, tables.get("control"), "control"),
                    build(RunConfig, tables.get("run"), "run"), build(LoopConfig, tables.get("loop"), "loop"),
-                   build(Rudders, tables.get("rudders"), "rudders"), faults_from(tables.get("faults")))
+                   build(Rudders, tables.get("rudders"), "rudders"), faults_from(tables.get("faults")),
+                   build(WaitConfig, tables.get("wait"), "wait"))
 
     def actuation(self) -> Actuation:
         return Actuation(full_scale=self.rudders.full_scale)

@@ -23,13 +23,12 @@ import dataclasses
 import logging
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from autopilot.core import Actuation, AutopilotCore
 from autopilot.intake import Intake, Poll, State
 from autopilot.recorder import Recorder
 from autopilot.supervisor import Supervisor
-from autopilot.telemetry import Telemetry
 from autopilot.timebase import TimeBase
 from link import messages as m
 from link import sanity
@@ -39,6 +38,9 @@ from link.endpoint import Endpoint
 from link.options import opt
 from link.process import ControlLostError, PeerLostError
 from link.watch import Periodic
+
+if TYPE_CHECKING:  # rerun is imported only by a process that records (its import takes 0.7 s)
+    from autopilot.telemetry import Telemetry
 
 log = logging.getLogger(__name__)
 
@@ -88,6 +90,7 @@ class ControlLoop:
         self.heartbeat = Periodic(1.0)
         self._acks: dict[int, int] = {}
         self._last_command: m.ActuatorTarget | None = None
+        self._deferred: tuple[Poll, float] | None = None  # a state received while arming
         self.t = 0.0  # run time of the last state controlled on
         self.resyncs = 0
         self.restarts = 0
@@ -157,8 +160,19 @@ class ControlLoop:
                 if result is not None:
                     if arm and result == m.MAV_RESULT_ACCEPTED:
                         self.supervisor.armed(self.clock.now())
+                        self._answer_deferred()
                     return result == m.MAV_RESULT_ACCEPTED
         return False
+
+    def _answer_deferred(self) -> None:
+        """A lockstep vehicle publishes its first state as it acknowledges the arming, often in
+        the same poll as the ACK: answered now, not after its 0.25 s resend (a vehicle in real
+        time may have sent newer ones since: the newest is answered)."""
+        if self._deferred is None:
+            return
+        self._dispatch(self.link.poll(), control=False)  # a newer state meanwhile (real time) replaces it
+        deferred, self._deferred = self._deferred, None
+        self._control(*deferred)
 
     # --- messages ----------------------------------------------------------------------
     def _dispatch(self, received: list[m.Received], control: bool = True) -> None:
@@ -170,13 +184,20 @@ class ControlLoop:
             log.info("telemetry regained at run time %.3f s; commanding again", self.t)
             self.recorder.event(self.t, "telemetry regained")
         if not control:
+            if poll.newest is not None:
+                self._deferred = (poll, now)  # came with the arming: answered once armed (set_armed)
             return
+        self._deferred = None
         if poll.newest is not None:
-            if poll.restart_from_us is not None:
-                self._on_restart(poll)
-            self._on_state(poll.newest, now)
+            self._control(poll, now)
         elif poll.repeat and self._last_command is not None:
             self.link.send(self._last_command)  # the vehicle said a state again: our answer was lost
+
+    def _control(self, poll: Poll, arrived: float) -> None:
+        assert poll.newest is not None
+        if poll.restart_from_us is not None:
+            self._on_restart(poll)
+        self._on_state(poll.newest, arrived)
 
     def _on_other(self, msg: m.Message) -> None:
         if isinstance(msg, m.ActuatorOutputs):
@@ -223,6 +244,8 @@ class ControlLoop:
             self.recorder.scalars(self.t, {f"vehicle/refused/{k}": float(v) for k, v in counts.items()})
 
     def _on_state(self, state: State, arrived: float) -> None:
+        if not self.timebase.started:
+            self.refused.pop("skipped", None)  # overtaken before the run's first state: not the run's
         if self.timebase.take(state.stamp_us):
             self.resyncs += 1
             self.core.resync(self.timebase.period)  # back after a gap: no law integrates across it

@@ -10,11 +10,14 @@ import math
 from array import array
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from autopilot.controllers.base import Measurement
 from autopilot.core import TraceRow
-from autopilot.telemetry import Telemetry
 from link import signals as sig
+
+if TYPE_CHECKING:  # rerun is imported only by a process that records (its import takes 0.7 s)
+    from autopilot.telemetry import Telemetry
 
 log = logging.getLogger(__name__)
 

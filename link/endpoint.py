@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import select
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +14,7 @@ from link.clock import WALL, Clock
 from link.codec import PymavlinkCodec
 from link.faults import FaultSpec, FaultyTransport
 from link.messages import Message, Received
+from link.options import Section, opt
 from link.process import Stop
 from link.signing import SigningConfig
 from link.tlog import TlogWriter
@@ -30,6 +33,37 @@ MAX_DATAGRAMS_PER_POLL = 4096
 MAX_OTHERS_PER_POLL = 16
 MAX_OTHERS_READ_PER_POLL = 256
 MAX_DATAGRAM_BYTES = 4096  # MAVLink 2 frames are at most 280 bytes; a bigger datagram is dropped unparsed
+# A busy wait looks at the socket at most this often (each look is a select() with timeout 0,
+# about 1 us): a clock that does not move (a test's SimClock) still ends it.
+BUSY_WAIT_MAX_LOOKS = 20_000
+
+
+@dataclass(frozen=True, slots=True)
+class WaitConfig:
+    """How an endpoint waits for its peer.
+
+    A process asleep in select() costs the *sender* the wake-up: on this project's 2-core
+    virtual machines a sendto() to a peer blocked in select() took 44 us against 2 us to one
+    that was polling, and a bare UDP ping-pong ran at 9,000 round trips/s sleeping against
+    130,000 polling (tests/benchmarks/bench_throughput.py measures both). So a wait first
+    polls for `busy_wait` wall us, then sleeps: a lockstep peer answers within that and pays
+    no wake-up; a peer slower than that costs at most `busy_wait` of CPU per wait.
+    """
+
+    busy_wait: float = opt(200.0, "poll this long for the peer's next datagram before sleeping "
+                                  "(0: sleep at once); costs up to this much CPU per wait", "wall us")
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.busy_wait) and 0 <= self.busy_wait <= 1e4):
+            raise ValueError(f"--busy-wait must be between 0 and 10000 us, got {self.busy_wait}")
+
+    @property
+    def busy_wait_s(self) -> float:
+        return self.busy_wait * 1e-6
+
+
+WAIT = Section("wait", WaitConfig)  # both sides read this section
+_select = select.select
 
 
 class _NoStop:
@@ -59,7 +93,7 @@ class Endpoint:
 
     def __init__(self, url: str, system: int, component: int, tlog: Path | str | None = None,
                  signing: SigningConfig | None = None, faults: FaultSpec | None = None,
-                 clock: Clock = WALL, stop: Stop | None = None) -> None:
+                 clock: Clock = WALL, stop: Stop | None = None, wait: WaitConfig | None = None) -> None:
         if not (1 <= system <= 255 and 0 <= component <= 255):
             raise ValueError(f"system id must be 1-255 and component id 0-255, got {system}, {component}")
         self.url, self.clock = url, clock
@@ -74,6 +108,7 @@ class Endpoint:
             self.codec.frames = []
         self.signing = signing is not None
         self.stop = stop
+        self.busy_wait_s = (wait or WaitConfig()).busy_wait_s
         self._stop: Stop | _NoStop = _NO_STOP if stop is None else stop
         if stop is not None:
             stop.at_safe_points()  # a program's endpoint: stop between steps, not inside one
@@ -117,6 +152,8 @@ class Endpoint:
             self._stop.raise_if_stopped()
         if self.faulty is not None:
             self.faulty.pump()
+        if self.tlog is not None:
+            self.tlog.flush()  # what was sent and received before this poll: off the step's path
         out: list[Received] = []
         recv, codec, datagram, heard = self.raw.recv, self.codec, self.datagram, self._heard
         decode, frames, tlog = codec.decode, codec.frames, self.tlog
@@ -170,11 +207,50 @@ class Endpoint:
         return bool(readable) and fd in readable
 
     def receive(self, timeout: float) -> list[Received]:
-        """poll(), waiting up to `timeout` seconds for the first datagram."""
+        """poll(), waiting up to `timeout` seconds for the first datagram: polling for the
+        first `busy_wait_s` of it (WaitConfig), then asleep."""
         out = self.poll()
-        if not out and self.wait(timeout):
+        if out or timeout <= 0:
+            return out
+        if self.busy_wait_s > 0:
+            start = self.clock.now()
+            out = self.busy_poll(start + min(self.busy_wait_s, timeout))
+            if out:
+                return out
+            timeout -= self.clock.now() - start
+        if self.wait(timeout):
             out = self.poll()
         return out
+
+    def receive_by(self, deadline: float) -> list[Received]:
+        """What arrives before the clock reaches `deadline`, returning at the first arrival or
+        at the deadline: asleep until `busy_wait_s` before it, then polling, so a deadline is
+        met without the sleeper's wake-up latency (a real-time step starts on time)."""
+        now = self.clock.now()
+        early = deadline - self.busy_wait_s
+        if now < early:
+            out = self.receive(early - now)
+            if out or self.busy_wait_s <= 0:
+                return out
+        return self.busy_poll(deadline) if self.busy_wait_s > 0 else self.poll()
+
+    def busy_poll(self, until: float) -> list[Received]:
+        """poll() until something arrives or the clock reaches `until`, without sleeping."""
+        clock, faulty = self.clock, self.faulty
+        if faulty is not None:
+            due = faulty.next_due()
+            if due is not None:
+                until = min(until, due)  # a delayed send due: poll() releases it
+        fds = [self._quiet_fd if self._flooded else self.raw.fileno()]
+        for _ in range(BUSY_WAIT_MAX_LOOKS):
+            if _select(fds, (), (), 0)[0]:
+                out = self.poll()
+                if out:
+                    return out
+                fds[0] = self._quiet_fd if self._flooded else self.raw.fileno()
+            if clock.now() >= until:
+                break
+        return []
 
     def close(self) -> None:
         if self.faulty is not None:

@@ -72,6 +72,9 @@ class SimEndpoint:
         self.clock.advance_to(until)
         return self.poll()
 
+    def receive_by(self, deadline: float) -> list[Received]:
+        return self.receive(deadline - self.clock.now())
+
     def sent_of(self, kind: type) -> list[tuple[float, Any]]:
         return [(t, msg) for t, msg in self.sent if type(msg) is kind]
 

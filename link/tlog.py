@@ -1,10 +1,13 @@
 """Telemetry log in the format MAVProxy writes: per packet, an 8-byte big-endian wall-clock
 timestamp in microseconds since the Unix epoch, then the raw MAVLink packet.
 
-Each record goes to the file in one unbuffered write, so a process killed at any moment
-(kill -9 included: the kernel finishes a write it has begun) leaves a log that is whole up
-to its last record; pymavlink's mavlogfile reads it. A short write (a full disk) is cut
-back to the last whole record and ends the log, with a warning, rather than leave a torn one.
+Records are kept in memory until `flush()` and then go to the file in one unbuffered write
+of whole records (the endpoint flushes once per poll: one system call a step instead of one
+a packet), so a process killed at any moment (kill -9 included: the kernel finishes a write
+it has begun) leaves a log that is whole up to its last flushed record, and loses at most
+the packets of its last poll; pymavlink's mavlogfile reads it. A short write (a full disk)
+is cut back to the last whole record and ends the log, with a warning, rather than leave a
+torn one. `MAX_PENDING` records at most wait in memory, so a writer nobody flushes stays bounded.
 
 With signing on, the log holds signed frames (replayable, within the signing rules' limits,
 and material for an offline attack on the key), so it is private: `private=True` makes it
@@ -22,6 +25,7 @@ from link.clock import WALL, Clock
 from link.files import open_private
 
 _STAMP = struct.Struct(">Q")
+MAX_PENDING = 256  # records kept before a flush is forced
 log = logging.getLogger(__name__)
 
 
@@ -31,24 +35,39 @@ class TlogWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND | os.O_CLOEXEC
         self._fd: int | None = open_private(self.path, flags) if private else os.open(self.path, flags, 0o644)
-        self.records = 0
+        self.records = 0  # records in the file
         self._size = 0
+        self._pending: list[bytes] = []  # stamp, packet, stamp, packet, ...
 
     def write(self, packet: bytes, wall_time: float | None = None) -> None:
+        """Keep one record, stamped now (or at `wall_time`, Unix s), for the next flush()."""
         if self._fd is None:
             return
         stamp = int((self.clock.unix() if wall_time is None else wall_time) * 1e6)
-        record = _STAMP.pack(stamp) + packet
+        pending = self._pending
+        pending.append(_STAMP.pack(stamp))
+        pending.append(packet)
+        if len(pending) >= 2 * MAX_PENDING:
+            self.flush()
+
+    def flush(self) -> None:
+        """The records kept so far, to the file in one write."""
+        pending = self._pending
+        if not pending or self._fd is None:
+            return
+        data = b"".join(pending)
+        count = len(pending) // 2
+        pending.clear()
         try:
-            written = os.write(self._fd, record)
+            written = os.write(self._fd, data)
         except OSError as e:
             self._give_up(e.strerror)
             return
-        if written != len(record):
+        if written != len(data):
             self._give_up("short write")
             return
         self._size += written
-        self.records += 1
+        self.records += count
 
     def _give_up(self, reason: str | None) -> None:
         log.warning("telemetry log %s stopped after %d records: %s", self.path, self.records, reason)
@@ -60,6 +79,7 @@ class TlogWriter:
             self._fd = None
 
     def close(self) -> None:
+        self.flush()
         if self._fd is not None:
             os.close(self._fd)
             self._fd = None

@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.check:
             return EXIT_OK
         with Endpoint(args.connect, args.system, args.component, tlog=args.tlog, signing=signing,
-                      faults=settings.faults, stop=stop) as link:
+                      faults=settings.faults, stop=stop, wait=settings.wait) as link:
             vehicle = Vehicle(settings.vehicle, Plant(settings.plant), link)
             try:
                 vehicle.run()

@@ -8,6 +8,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from link.description import RUDDERS, Rudders
+from link.endpoint import WAIT, WaitConfig
 from link.faults import FAULTS, FaultSpec, faults_from
 from link.options import Options, Section, Table, build
 from plant_sim.params import PlantParams
@@ -15,7 +16,7 @@ from plant_sim.vehicle import VehicleConfig
 
 VEHICLE = Section("vehicle", VehicleConfig)
 PLANT = Section("plant", PlantParams)
-OPTIONS = Options(VEHICLE, PLANT, RUDDERS, FAULTS)
+OPTIONS = Options(VEHICLE, PLANT, RUDDERS, FAULTS, WAIT)
 
 
 @dataclass(frozen=True, slots=True)
@@ -25,11 +26,12 @@ class Settings:
     vehicle: VehicleConfig
     plant: PlantParams
     faults: FaultSpec | None
+    wait: WaitConfig
 
     @classmethod
     def from_tables(cls, tables: Mapping[str, Table]) -> Settings:
         return cls(build(VehicleConfig, tables.get("vehicle"), "vehicle"), plant_params(tables),
-                   faults_from(tables.get("faults")))
+                   faults_from(tables.get("faults")), build(WaitConfig, tables.get("wait"), "wait"))
 
 
 def plant_params(tables: Mapping[str, Table]) -> PlantParams:

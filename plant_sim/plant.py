@@ -72,19 +72,24 @@ class Plant:
         p = self.params
         return DynamicsParams.build(self.true_coefficients(t), p.u, p.drag)
 
-    def state(self) -> PlantState:
+    def state(self, accelerations: bool = True) -> PlantState:
+        """The state now. `accelerations=False` leaves vdot, rdot and ydd NaN: the vehicle
+        publishes none of them, and they cost a fifth evaluation of f per step."""
         x, (vc_n, vc_e) = self.x, self.current.velocity_ned()
         a_s, a_b = self.rudders.angles
-        xdot = f(self.t, x, (a_s, a_b, vc_n, vc_e), self._dyn)
         psi, v, r = x[PSI], x[V], x[R]
         c, s = math.cos(psi), math.sin(psi)
         u = self.params.u
-        # ydd = d/dt (u sin psi + v cos psi): eq (12) with the actual vdot and rdot.
-        ydd = u * r * c + xdot[V] * c - v * r * s
+        vdot = rdot = ydd = math.nan
+        if accelerations:
+            xdot = f(self.t, x, (a_s, a_b, vc_n, vc_e), self._dyn)
+            vdot, rdot = xdot[V], xdot[R]
+            # ydd = d/dt (u sin psi + v cos psi): eq (12) with the actual vdot and rdot.
+            ydd = u * r * c + vdot * c - v * r * s
         return PlantState(
             t=self.t, x_n=x[X_N], y_e=x[Y_E], psi=psi,
             u_g=u + vc_n * c + vc_e * s, v_g=v - vc_n * s + vc_e * c, r=r, v=v,
-            vdot=xdot[V], rdot=xdot[R], ydd=ydd, alpha_s=a_s, alpha_b=a_b, vc_n=vc_n, vc_e=vc_e,
+            vdot=vdot, rdot=rdot, ydd=ydd, alpha_s=a_s, alpha_b=a_b, vc_n=vc_n, vc_e=vc_e,
         )
 
     def step(self, command: tuple[float, float]) -> None:

@@ -45,6 +45,7 @@ from plant_sim.gate import REFUSALS, Gate
 from plant_sim.params import ParameterError
 from plant_sim.plant import Plant
 from plant_sim.publisher import Publisher, TelemetryKind, Trace, odometry_of
+from plant_sim.timing import StepTiming
 
 __all__ = ["REFUSALS", "Mode", "PlantDivergedError", "TelemetryKind", "Trace", "Vehicle", "VehicleConfig",
            "odometry_of", "rudders_from_controls", "stamp_us"]
@@ -154,6 +155,7 @@ class Vehicle:
         self.report = Periodic(0.2)  # wall s between collections of the link's refusal counters
         self.reanchors = 0
         self.diverged: str | None = None  # why the plant was stopped, if it diverged
+        self.timing = StepTiming(lockstep=cfg.mode is Mode.LOCKSTEP)
 
     @property
     def refused(self) -> Any:
@@ -232,11 +234,13 @@ class Vehicle:
             if stamp != self.awaited:
                 return False  # an earlier step's answer, come again (a resent state): ignored
             self.arrived = alpha
+            self.timing.obeyed(stamp, now)
         elif stamp < self.command_stamp:
             self.gate.refused["stale"] += 1  # overtaken on the way (reordering)
             return False
         else:
             self.command, self.command_stamp = alpha, stamp
+            self.timing.obeyed(stamp, now)
         c_s, c_b = tgt.controls[m.RUDDER_STERN], tgt.controls[m.RUDDER_BOW]
         if c_s > 1.0 or c_s < -1.0 or c_b > 1.0 or c_b < -1.0:
             self.gate.refused["clamped"] += 1  # applied, clamped to full scale
@@ -245,11 +249,22 @@ class Vehicle:
 
     # --- the wall clock ------------------------------------------------------------------
     def _pump(self, timeout: float) -> None:
-        received = self.link.receive(timeout)
+        self._handle_all(self.link.receive(timeout))
+
+    def _pump_by(self, deadline: float) -> None:
+        """What arrives before `deadline`, waking on time for it (Endpoint.receive_by)."""
+        self._handle_all(self.link.receive_by(deadline))
+
+    def _handle_all(self, received: list[m.Received]) -> None:
         now = self.clock.now()  # after the wait: the time these arrived, not when we began waiting
         for rx in received:
             self.handle(rx, now)
         self.housekeeping(now)
+
+    def _publish(self) -> None:
+        """The state after the step just taken, to the wire; its send time for StepTiming."""
+        self.publisher.step(self.plant.state(accelerations=False), self.plant.k)
+        self.timing.published(self.publisher.stamp_us(self.plant.t), self.clock.now())
 
     def housekeeping(self, now: float) -> None:
         if self.report.due(now):
@@ -259,7 +274,7 @@ class Vehicle:
         if beat and self.cfg.mode is Mode.LOCKSTEP and not self.armed:
             # Waiting: the state once a second, so a controller sees where (and when) we are;
             # a restarted vehicle shows its boot time going backwards this way.
-            self.publisher.odometry(self.plant.state())
+            self.publisher.odometry(self.plant.state(accelerations=False))
 
     def _status(self) -> tuple[int, tuple[int, int, int, int], float]:
         """SYS_STATUS's figures: refusals by slot, and the percentage of frames lost."""
@@ -295,7 +310,7 @@ class Vehicle:
                 raise PeerLostError(f"lockstep: no rudder command for step t = {self.plant.t:.6f} s within "
                                     f"{self.cfg.lockstep_timeout:g} s; is the autopilot running?")
             if now >= resend:  # a lost datagram: say the state again rather than stall
-                self.publisher.odometry(self.plant.state())
+                self.publisher.odometry(self.plant.state(accelerations=False))
                 resend = now + self.cfg.lockstep_resend
             self._pump(min(deadline, resend) - now)
         return self.arrived
@@ -303,7 +318,7 @@ class Vehicle:
     def run_lockstep(self) -> None:
         while True:
             self.wait_until_armed()
-            self.publisher.step(self.plant.state(), self.plant.k)
+            self._publish()
             while not self._done():
                 alpha = self.await_command()
                 if alpha is None:
@@ -311,7 +326,7 @@ class Vehicle:
                 self.command = alpha
                 self.plant.step(alpha)
                 self._check_plant()
-                self.publisher.step(self.plant.state(), self.plant.k)
+                self._publish()
             if self._done():
                 self._linger()
                 return
@@ -325,27 +340,28 @@ class Vehicle:
         resend = start + self.cfg.lockstep_resend if self.cfg.mode is Mode.LOCKSTEP else math.inf
         while self.armed and (now := self.clock.now()) < deadline:
             if now >= resend:
-                self.publisher.odometry(self.plant.state())
+                self.publisher.odometry(self.plant.state(accelerations=False))
                 resend = now + self.cfg.lockstep_resend
             self._pump(min(0.05, max(resend - now, 0.0)))
 
     def run_realtime(self) -> None:
         period = self.plant.params.dt / self.cfg.speed  # wall s a step
         start = self.clock.now()
-        self.publisher.step(self.plant.state(), self.plant.k)
+        self._publish()
         while not self._done():
             due = start + (self.plant.k + 1) * period
             if (now := self.clock.now()) >= due:
                 self._pump(0.0)  # late: still read what came meanwhile before judging the link
             while (now := self.clock.now()) < due:
-                self._pump(due - now)
+                self._pump_by(due)
             if now - due > REANCHOR_BEHIND_S:
                 start = self._reanchor(now, due, period)
             self._check_failsafe(self.clock.now())
+            self.timing.started(now - due, self.armed and not self.failsafe)
             applied = self.command if self.armed and not self.failsafe else (0.0, 0.0)
             self.plant.step(applied)
             self._check_plant()
-            self.publisher.step(self.plant.state(), self.plant.k)
+            self._publish()
         self._linger()
 
     def _check_plant(self) -> None:
@@ -411,6 +427,7 @@ class Vehicle:
             "diverged": self.diverged,
             "nonfinite_state_values": int(np.count_nonzero(~np.isfinite(data))),
             "link": self.link.stats,
+            "timing": self.timing.summary(),
         }
 
     def write_summary(self, path: Path) -> None:

@@ -1,29 +1,34 @@
-"""Benchmark: lockstep throughput of auv-hil against the ping-pongs beneath it (issue 10, measure first).
+"""Benchmark of the throughput issue (10): lockstep auv-hil against the ping-pongs beneath it,
+real time at 1 kHz, each controller's step, and where each side's time goes.
 
-    python tests/benchmarks/bench_throughput.py [--runs 3] [--round-trips 5000] [--duration 5] [--profile]
+    python tests/benchmarks/bench_throughput.py [--runs 5] [--round-trips 5000] [--duration 5]
+        [--realtime 60] [--load 2] [--profile] [--only pingpong,hil,realtime,controllers]
 
-Every figure is the median (with min and max) over --runs, all measured in this one invocation,
-two OS processes over UDP on 127.0.0.1 each time:
+Everything is measured in this one invocation, two OS processes over UDP on 127.0.0.1, the
+figures interleaved run by run so that a burst of load on this shared machine does not land
+on one figure only; each figure is the median (min, max) over --runs.
 
-1. udp        bare UDP ping-pong: a datagram of ODOMETRY's wire size one way, one of
-              SET_ACTUATOR_CONTROL_TARGET's size back; round trips/s (the transport's ceiling).
-2. pymavlink  one side packs ODOMETRY with pymavlink (MAVLink 2), the other parses it with
-              parse_buffer and answers with a packed SET_ACTUATOR_CONTROL_TARGET, parsed back;
-              round trips/s (pymavlink's ceiling, no project code).
-3. codec      the same through the project: link.messages.Odometry / ActuatorTarget encoded and
-              decoded by link.codec.PymavlinkCodec inside link.endpoint.Endpoint (udpout / udpin);
-              round trips/s.
-4. auv-hil    `python -m autopilot.launch.hil --duration D --run-dir <tmp>` (lockstep, default
-              scenario, recording and tlog on): steps/s and the link section of summary.json.
+1. Ping-pongs (round trips/s), a datagram of ODOMETRY's size one way and one of
+   SET_ACTUATOR_CONTROL_TARGET's back, each waiting two ways: `sleep` (select() until
+   readable) and `poll` (polling for WaitConfig's busy wait, then select(): what the
+   project's endpoints do by default):
+   - udp:       bare datagrams, no MAVLink (the transport's ceiling on this machine);
+   - pymavlink: pack ODOMETRY / SET_ACTUATOR_CONTROL_TARGET with pymavlink, parse with
+                parse_buffer; no project code (the floor the issue compares against);
+   - codec:     the project's Endpoint and codec (link.endpoint, link.codec) with the lean
+                per-step path (link.lean) and, as `codec-pymavlink`, without it.
+2. auv-hil lockstep, the default scenario with recording and tlog (`hil`), and beside it
+   the same with `--busy-wait 0` (sleeping waits), `--signing` (the cost of signing) and
+   `--no-recording`. Each gives the control phase's steps/s (1 / the mean wall time between
+   states, from summary.json: start-up and arming excluded) and the whole command's.
+3. Real time (--realtime S > 0): `auv-hil --mode realtime` for S s at dt = 1 ms, quiet and
+   then beside --load CPU-bound processes: the vehicle's step-start lateness (jitter),
+   state-to-command latency and missed steps (plant_sim.timing), and the CPU the two
+   processes used per wall second (what busy waiting costs).
+4. Controllers: each law's step as the autopilot pays it (tests/benchmarks/bench_controllers.py).
+5. --profile: one auv-hil run with each child under cProfile, each side's top functions.
 
-Then the ratios auv-hil / pymavlink, auv-hil / udp and codec / pymavlink (medians).
---profile adds one auv-hil run (the launcher's own commands) with each child under cProfile and
-prints each side's top 15 functions by cumulative and by own time.
-
-Known problem, not yet understood: about one invocation in three on this machine stops at the
-bare UDP warm-up with "the server never answered" while the server process is alive (seen with
-multiprocessing's fork; spawn cannot import this script's functions). Run it again; the next
-session on the throughput issue should find the cause before relying on the figures.
+Ratios are of medians measured in this run; absolute figures drift with the machine.
 """
 
 from __future__ import annotations
@@ -33,10 +38,9 @@ import contextlib
 import io
 import json
 import math
-import multiprocessing as mp
 import pstats
+import resource
 import select
-import signal
 import socket
 import statistics
 import subprocess
@@ -47,20 +51,30 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # run as a script from anywhere
+
+from pymavlink.dialects.v20 import common as mavlink2
+
 import link  # noqa: F401  (MAVLINK20 before pymavlink)
 from link import messages as m
 from link.codec import PymavlinkCodec
-from link.endpoint import Endpoint
-from link.transport import free_port
-
-from pymavlink.dialects.v20 import common as mavlink2  # isort: skip  (after link: MAVLINK20)
+from link.endpoint import Endpoint, WaitConfig
 
 HOST = "127.0.0.1"
-READY_TRIES = 200  # warm-up sends (50 ms each) before a server is given up
+BUSY_S = WaitConfig().busy_wait_s  # the endpoints' default busy wait
 REPLY_TIMEOUT_S = 1.0  # one round trip; longer is a failure
-SERVER_IDLE_S = 2.0  # a server ends after this long without a datagram
+SERVER_IDLE_S = 3.0  # a server ends after this long without a datagram
+SERVER_READY_S = 30.0  # wall s for a server to start and say its port
 CONTROLS = (0.1, -0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 COV_UNKNOWN = [math.nan] + [0.0] * 20  # as link.codec sends it (trailing zeros truncated)
+WAITS = {"sleep": 0.0, "poll": BUSY_S}
+PINGPONGS = ("udp/sleep", "udp/poll", "pymavlink/sleep", "pymavlink/poll",
+             "codec-pymavlink/poll", "codec/poll")
+HIL_VARIANTS: dict[str, list[str]] = {
+    "hil": [], "hil --busy-wait 0": ["--busy-wait", "0"], "hil --signing": ["--signing"],
+    "hil --no-recording": ["--no-recording"],
+}
+BURNER = "while True: pass"
 WRAPPER = """\
 import cProfile, runpy, sys
 mod, out = sys.argv[1], sys.argv[2]
@@ -74,8 +88,6 @@ finally:
     prof.dump_stats(out)
 """
 
-Client = Callable[[int, float], float]  # (round trips, reply timeout s) -> seconds they took
-
 
 def odometry(i: int) -> m.Odometry:
     return m.Odometry(i * 1e-3, 1.0 + i * 1e-4, 0.5, 5.0, 0.1, 1.5, 0.01, 0.0, 0.02)
@@ -84,85 +96,115 @@ def odometry(i: int) -> m.Odometry:
 def wire_sizes() -> tuple[int, int]:
     """Bytes of one ODOMETRY and one SET_ACTUATOR_CONTROL_TARGET as the project sends them."""
     codec = PymavlinkCodec(1, 1)
-    od = codec.encode(odometry(1))
-    cmd = codec.encode(m.ActuatorTarget(1e-3, CONTROLS, 1, 1, 1000))
-    return len(od), len(cmd)
+    return len(codec.encode(odometry(1))), len(codec.encode(m.ActuatorTarget(1e-3, CONTROLS, 1, 1, 1000)))
 
 
-# ---- servers (the child process of each ping-pong) ------------------------------------------------
+# ---- waiting, as the endpoints do ------------------------------------------------------------------
 
-def _serve_socket(port: int, limit: int, answer: Callable[[bytes], bytes | None]) -> None:
-    """Answer every datagram on HOST:port; ends after `limit` datagrams or SERVER_IDLE_S of quiet."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind((HOST, port))
-        for _ in range(limit):
-            if not select.select([s], [], [], SERVER_IDLE_S)[0]:
-                return
-            data, addr = s.recvfrom(65535)
-            reply = answer(data)
-            if reply is not None:
-                s.sendto(reply, addr)
-
-
-def serve_udp(port: int, limit: int, reply_size: int) -> None:
-    reply = b"\0" * reply_size
-    _serve_socket(port, limit, lambda _data: reply)
+def await_datagram(s: socket.socket, timeout: float, busy: float) -> bytes | None:
+    """The next datagram on `s`: polled for `busy` s, then select() for the rest of `timeout`."""
+    if busy > 0:
+        end = time.perf_counter() + busy
+        while time.perf_counter() < end:
+            if select.select([s], [], [], 0)[0]:
+                return s.recv(65535)
+    if not select.select([s], [], [], timeout)[0]:
+        return None
+    return s.recv(65535)
 
 
-def serve_pymavlink(port: int, limit: int, _reply_size: int) -> None:
+# ---- servers (child processes: this script with --serve) ------------------------------------------
+
+def serve(kind: str, busy: float) -> None:
+    """Bind an ephemeral port, say it on stdout, answer until SERVER_IDLE_S of quiet."""
+    if kind == "codec" or kind == "codec-pymavlink":
+        _serve_codec(kind == "codec", busy)
+        return
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind((HOST, 0))
+    print(f"port {s.getsockname()[1]}", flush=True)
+    answer = _udp_answer() if kind == "udp" else _pymavlink_answer()
+    while True:
+        got = s.recvfrom(65535) if select.select([s], [], [], SERVER_IDLE_S)[0] else None
+        if got is None:
+            return
+        s.connect(got[1])  # one client: from now on a connected socket, as the endpoints use
+        break
+    data: bytes | None = got[0]
+    while data is not None:
+        reply = answer(data)
+        if reply is not None:
+            s.send(reply)
+        data = await_datagram(s, SERVER_IDLE_S, busy)
+
+
+def _udp_answer() -> Callable[[bytes], bytes | None]:
+    reply = b"\0" * wire_sizes()[1]
+    return lambda _data: reply
+
+
+def _pymavlink_answer() -> Callable[[bytes], bytes | None]:
     mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=191)
 
     def answer(data: bytes) -> bytes | None:
-        msgs = mav.parse_buffer(data) or []
-        od = next((x for x in msgs if x.get_type() == "ODOMETRY"), None)
+        od = next((x for x in mav.parse_buffer(data) or [] if x.get_type() == "ODOMETRY"), None)
         if od is None:
             return None
-        return mav.set_actuator_control_target_encode(od.time_usec, 0, 1, 1, list(CONTROLS)).pack(mav)
+        out = mav.set_actuator_control_target_encode(od.time_usec, 0, 1, 1, list(CONTROLS)).pack(mav)
+        mav.seq = (mav.seq + 1) & 0xFF
+        return out
 
-    _serve_socket(port, limit, answer)
+    return answer
 
 
-def serve_codec(port: int, limit: int, _reply_size: int) -> None:
-    with Endpoint(f"udpin:{HOST}:{port}", 1, 191) as ep:
-        for _ in range(limit):
-            got = ep.receive(SERVER_IDLE_S)
-            if not got:
-                return
+def _serve_codec(lean: bool, busy: float) -> None:
+    with Endpoint(f"udpin:{HOST}:0", 1, 191, wait=WaitConfig(busy * 1e6)) as ep:
+        ep.codec = PymavlinkCodec(1, 191, lean=lean)
+        print(f"port {ep.raw.local_address[1]}", flush=True)
+        while got := ep.receive(SERVER_IDLE_S):
             for r in got:
                 if isinstance(r.msg, m.Odometry):
                     ep.send(m.ActuatorTarget(r.msg.time_s, CONTROLS, r.system, r.component, r.time_usec))
 
 
+def start_server(kind: str, busy: float) -> tuple[subprocess.Popen, int]:
+    proc = subprocess.Popen([sys.executable, __file__, "--serve", kind, "--busy", repr(busy)],
+                            stdout=subprocess.PIPE, text=True)
+    assert proc.stdout is not None
+    if not select.select([proc.stdout], [], [], SERVER_READY_S)[0]:
+        proc.kill()
+        raise RuntimeError(f"{kind} server said no port within {SERVER_READY_S:g} s")
+    line = proc.stdout.readline().split()
+    if len(line) != 2 or line[0] != "port":
+        proc.kill()
+        raise RuntimeError(f"{kind} server exited with {proc.wait()} before saying its port")
+    return proc, int(line[1])
+
+
 # ---- clients (this process) -------------------------------------------------------------------------
 
-def _await(s: socket.socket, timeout: float) -> bytes:
-    if not select.select([s], [], [], timeout)[0]:
-        raise TimeoutError("no reply")
-    return s.recvfrom(65535)[0]
+Client = Callable[[int], float]  # round trips -> seconds they took
 
 
-def _socket_client(port: int, request: Callable[[int], bytes], check: Callable[[bytes], bool]) -> Client:
+def socket_client(port: int, busy: float, request: Callable[[int], bytes],
+                  check: Callable[[bytes], bool]) -> Client:
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.connect((HOST, port))
 
-    def run(n: int, timeout: float) -> float:
+    def run(n: int) -> float:
         t0 = time.perf_counter()
         for i in range(n):
             s.send(request(i))
-            if not check(_await(s, timeout)):
-                raise RuntimeError("unexpected reply")
+            reply = await_datagram(s, REPLY_TIMEOUT_S, busy)
+            if reply is None or not check(reply):
+                raise RuntimeError(f"no reply or a wrong one at round trip {i}")
         return time.perf_counter() - t0
 
     run.close = s.close  # type: ignore[attr-defined]
     return run
 
 
-def udp_client(port: int, request_size: int) -> Client:
-    payload = b"\0" * request_size
-    return _socket_client(port, lambda _i: payload, lambda _r: True)
-
-
-def pymavlink_client(port: int, _request_size: int) -> Client:
+def pymavlink_client(port: int, busy: float) -> Client:
     mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
 
     def request(i: int) -> bytes:
@@ -176,123 +218,115 @@ def pymavlink_client(port: int, _request_size: int) -> Client:
     def check(reply: bytes) -> bool:
         return any(x.get_type() == "SET_ACTUATOR_CONTROL_TARGET" for x in mav.parse_buffer(reply) or [])
 
-    return _socket_client(port, request, check)
+    return socket_client(port, busy, request, check)
 
 
-def codec_client(port: int, _request_size: int) -> Client:
-    ep = Endpoint(f"udpout:{HOST}:{port}", 1, 1)
+def codec_client(port: int, busy: float, lean: bool) -> Client:
+    ep = Endpoint(f"udpout:{HOST}:{port}", 1, 1, wait=WaitConfig(busy * 1e6))
+    ep.codec = PymavlinkCodec(1, 1, lean=lean)
 
-    def one(i: int, timeout: float) -> None:
-        ep.send(odometry(i))
-        deadline = time.perf_counter() + timeout
-        for _ in range(64):  # a reply among other datagrams: bounded in count and time
-            if any(isinstance(r.msg, m.ActuatorTarget) for r in ep.receive(timeout)):
-                return
-            timeout = deadline - time.perf_counter()
-            if timeout <= 0:
-                break
-        raise TimeoutError("no reply")
-
-    def run(n: int, timeout: float) -> float:
+    def run(n: int) -> float:
         t0 = time.perf_counter()
         for i in range(n):
-            one(i, timeout)
+            ep.send(odometry(i))
+            if not any(isinstance(r.msg, m.ActuatorTarget) for r in ep.receive(REPLY_TIMEOUT_S)):
+                raise RuntimeError(f"no reply at round trip {i}")
         return time.perf_counter() - t0
 
     run.close = ep.close  # type: ignore[attr-defined]
     return run
 
 
-PINGPONGS: dict[str, tuple[Callable[[int, int, int], None], Callable[[int, int], Client]]] = {
-    "udp": (serve_udp, udp_client),
-    "pymavlink": (serve_pymavlink, pymavlink_client),
-    "codec": (serve_codec, codec_client),
-}
+def make_client(kind: str, port: int, busy: float) -> Client:
+    if kind == "udp":
+        payload = b"\0" * wire_sizes()[0]
+        return socket_client(port, busy, lambda _i: payload, lambda _r: True)
+    if kind == "pymavlink":
+        return pymavlink_client(port, busy)
+    return codec_client(port, busy, lean=kind == "codec")
 
 
-def _warm_up(client: Client, server: Any, kind: str) -> None:
-    """Round trips until the server answers (it may not be bound yet), bounded in count."""
-    for _ in range(READY_TRIES):
-        with contextlib.suppress(TimeoutError, ConnectionRefusedError):  # refused: not bound yet
-            client(1, 0.05)
-            return
-        if not server.is_alive():
-            raise ServerDiedError(f"{kind} ping-pong: the server exited with {server.exitcode}")
-    raise RuntimeError(f"{kind} ping-pong: the server never answered (exit code {server.exitcode})")
-
-
-def pingpong(kind: str, n: int, sizes: tuple[int, int], attempts: int = 3) -> float:
-    """Round trips/s of one ping-pong of `kind`: n timed round trips after a warm-up. A server
-    that dies before answering (its port taken between free_port() and bind) is retried."""
-    for attempt in range(attempts):
-        try:
-            return _pingpong_once(kind, n, sizes)
-        except ServerDiedError as e:
-            print(f"  {e}; attempt {attempt + 1} of {attempts}", file=sys.stderr)
-    raise RuntimeError(f"{kind} ping-pong: no server after {attempts} attempts")
-
-
-class ServerDiedError(RuntimeError):
-    pass
-
-
-def _pingpong_once(kind: str, n: int, sizes: tuple[int, int]) -> float:
-    serve, make_client = PINGPONGS[kind]
-    port = free_port(HOST)
-    ctx = mp.get_context("fork")
-    limit = n + min(n // 10, 500) + READY_TRIES + 10  # every datagram the client may send
-    server = ctx.Process(target=serve, args=(port, limit, sizes[1]), daemon=True)
-    server.start()
-    client = make_client(port, sizes[0])
+def pingpong(name: str, n: int) -> float:
+    """Round trips/s of one ping-pong `kind/wait`: a warm-up of n/10, then n timed."""
+    kind, wait = name.split("/")
+    busy = WAITS[wait]
+    proc, port = start_server(kind, busy)
+    client = make_client(kind, port, busy)
     try:
-        _warm_up(client, server, kind)
-        client(min(n // 10, 500), REPLY_TIMEOUT_S)  # untimed: caches, branch predictors, the scheduler
-        return n / client(n, REPLY_TIMEOUT_S)
+        client(max(n // 10, 1))  # untimed: caches, branch predictors, the scheduler
+        return n / client(n)
     finally:
         client.close()  # type: ignore[attr-defined]
-        _reap(server)
-
-
-def _reap(proc: Any) -> None:
-    proc.join(SERVER_IDLE_S + 3)
-    if proc.is_alive():
-        proc.kill()
-        proc.join(5)
+        try:
+            proc.wait(timeout=SERVER_IDLE_S + 5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
 
 
 # ---- auv-hil ------------------------------------------------------------------------------------------
 
-def _wait_or_kill(proc: subprocess.Popen, timeout: float) -> int:
-    """The child's exit code; SIGTERM (the launcher then stops its own children), then SIGKILL."""
-    try:
-        return proc.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            return proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-            raise
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+def hil_command(run_dir: str, duration: float, extra: list[str], timeout: float) -> list[str]:
+    return [sys.executable, "-m", "autopilot.launch.hil", "--duration", repr(duration), "--run-dir", run_dir,
+            "--timeout", repr(timeout), *extra]
 
 
-def hil_run(duration: float, timeout: float) -> dict[str, Any]:
-    """summary.json of one auv-hil lockstep run of `duration` model seconds."""
+def hil_run(duration: float, extra: list[str], timeout: float) -> dict[str, Any]:
+    """One auv-hil run: summary.json, the vehicle's summary, the command's wall s and CPU s."""
     with tempfile.TemporaryDirectory() as d:
-        cmd = [sys.executable, "-m", "autopilot.launch.hil", "--duration", str(duration), "--run-dir", d,
-               "--timeout", str(timeout)]
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        try:
-            rc = _wait_or_kill(proc, timeout + 15)
-        finally:
-            err = proc.stderr.read() if proc.stderr else ""  # type: ignore[union-attr]
-        if rc != 0:
-            raise RuntimeError(f"auv-hil exited with {rc}: {err.strip()[-500:]}")
-        return json.loads((Path(d) / "summary.json").read_text())
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        proc = subprocess.run(hil_command(d, duration, extra, timeout), stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True, timeout=timeout + 30, check=False)
+        wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        if proc.returncode != 0:
+            raise RuntimeError(f"auv-hil {' '.join(extra)} exited with {proc.returncode}: "
+                               f"{proc.stderr.strip()[-400:]}")
+        out = json.loads((Path(d) / "summary.json").read_text())
+        out["vehicle"] = json.loads((Path(d) / "vehicle_summary.json").read_text())
+        out["command_wall_s"] = wall
+        out["cpu_s"] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        return out
+
+
+def control_rate(s: dict[str, Any]) -> float:
+    return float(s["link"]["control_steps_per_s"])
+
+
+def whole_rate(s: dict[str, Any]) -> float:
+    return s["steps"] / s["command_wall_s"]
+
+
+# ---- real time ------------------------------------------------------------------------------------------
+
+@contextlib.contextmanager
+def burners(n: int):
+    procs = [subprocess.Popen([sys.executable, "-c", BURNER]) for _ in range(n)]
+    try:
+        yield
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait()
+
+
+def realtime(seconds: float, load: int, timeout: float) -> None:
+    print(f"\nreal time: auv-hil --mode realtime, {seconds:g} s at dt = 1 ms (1 kHz), busy wait "
+          f"{BUSY_S * 1e6:g} us")
+    for label, n in (("quiet", 0), (f"beside {load} CPU-bound processes", load)):
+        if label != "quiet" and load <= 0:
+            continue
+        with burners(n):
+            s = hil_run(seconds, ["--mode", "realtime"], timeout)
+        t = s["vehicle"]["timing"]
+        late, lat = t.get("lateness", {}), t.get("latency", {})
+        print(f"  {label}: steps {s['vehicle']['steps']}, missed {t.get('missed_steps')}, "
+              f"step-start lateness p50 {late.get('p50_us')} p99 {late.get('p99_us')} "
+              f"max {late.get('max_us')} us; state-to-command latency p50 {lat.get('p50_us')} "
+              f"p99 {lat.get('p99_us')} max {lat.get('max_us')} us; "
+              f"CPU {s['cpu_s'] / s['command_wall_s']:.2f} s per wall s (both processes and the launcher); "
+              f"RMS e_y {s['e_y']['all']['rms']:.3g} m")
 
 
 # ---- profile --------------------------------------------------------------------------------------------
@@ -305,6 +339,7 @@ def _profiled(cmd: list[str], out: Path) -> list[str]:
 
 def profile_hil(duration: float, timeout: float) -> None:
     from autopilot.launch import hil
+    from link.transport import free_port
 
     args = hil.parser().parse_args(["--duration", str(duration)])
     plan = hil.plan(args)
@@ -320,67 +355,115 @@ def profile_hil(duration: float, timeout: float) -> None:
         finally:
             pair.stop()
         summary = json.loads((run_dir / "summary.json").read_text())
-        print(f"\nprofile: one auv-hil run under cProfile, exit codes {codes}, "
-              f"{summary['steps_per_s']:,.0f} steps/s (profiled)")
+        print(f"\nprofile: one auv-hil run under cProfile (which inflates Python calls), exit codes {codes}, "
+              f"{control_rate(summary):,.0f} steps/s in the control phase (profiled)")
         for side, path in outs.items():
             _print_top(side, path)
 
 
-def _print_top(side: str, path: Path, top: int = 15) -> None:
+def _print_top(side: str, path: Path, top: int = 20) -> None:
     if not path.exists():
         print(f"\n{side}: no profile written")
         return
-    for key in ("cumulative", "tottime"):
-        buf = io.StringIO()
-        pstats.Stats(str(path), stream=buf).strip_dirs().sort_stats(key).print_stats(top)
-        lines = buf.getvalue().splitlines()
-        start = next((i for i, line in enumerate(lines) if "ncalls" in line), 0)
-        print(f"\n{side}: top {top} by {key}")
-        print("\n".join(line for line in lines[start:] if line.strip()))
+    buf = io.StringIO()
+    pstats.Stats(str(path), stream=buf).strip_dirs().sort_stats("tottime").print_stats(top)
+    lines = buf.getvalue().splitlines()
+    start = next((i for i, line in enumerate(lines) if "ncalls" in line), 0)
+    print(f"\n{side}: top {top} by own time")
+    print("\n".join(line for line in lines[start:] if line.strip()))
 
 
 # ---- report -------------------------------------------------------------------------------------------
 
 def figure(name: str, values: list[float], unit: str) -> float:
     med = statistics.median(values)
-    print(f"{name:10s} {med:10,.0f} {unit}  (min {min(values):,.0f}, max {max(values):,.0f}, "
-          f"n={len(values)})")
+    print(f"{name:22s} {med:10,.0f} {unit}  "
+          f"(min {min(values):,.0f}, max {max(values):,.0f}, n={len(values)})")
     return med
 
 
-def print_link(summaries: list[dict[str, Any]]) -> None:
-    keys = ("mean_step_ms", "p99_step_ms", "mean_compute_us", "sent", "received", "lost", "wall_s")
-    for i, s in enumerate(summaries):
-        lk = s.get("link", {})
-        print(f"  run {i + 1}: steps {s.get('steps')}, link " + ", ".join(f"{k} {lk.get(k)}" for k in keys))
+def print_hil_detail(name: str, runs: list[dict[str, Any]]) -> None:
+    for i, s in enumerate(runs):
+        t = s["vehicle"]["timing"]
+        lat, work = t["latency"], t.get("work", {})
+        print(f"    {name} run {i + 1}: steps {s['steps']}, whole command {whole_rate(s):,.0f} steps/s, "
+              f"autopilot turnaround incl. link p50 {lat.get('p50_us')} us, "
+              f"vehicle step p50 {work.get('p50_us')} us, "
+              f"lost {s['link']['lost']}, CPU {s['cpu_s'] / s['command_wall_s']:.2f} s/s")
+
+
+def memory_per_step() -> None:
+    from autopilot.core import TRACE_FIELDS
+    from plant_sim.publisher import Trace
+
+    print(f"\nmemory per step (float64 arrays): vehicle trace {8 * len(Trace.FIELDS)} B, "
+          "vehicle timing 16 B, "
+          f"autopilot trace {8 * len(TRACE_FIELDS)} B, autopilot step intervals 8 B; the recording's buffers "
+          "are sent in batches and do not grow with the run")
+
+
+def run_controllers() -> None:
+    path = Path(__file__).with_name("bench_controllers.py")
+    if not path.exists():
+        print("\ncontrollers: bench_controllers.py not found")
+        return
+    print("\ncontrollers (tests/benchmarks/bench_controllers.py):", flush=True)
+    subprocess.run([sys.executable, str(path)], check=False, timeout=600)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--runs", type=int, default=3, help="runs of each figure (default: 3)")
+    ap.add_argument("--runs", type=int, default=5, help="runs of each figure (default: 5)")
     ap.add_argument("--round-trips", type=int, default=5000, help="per ping-pong run (default: 5000)")
-    ap.add_argument("--duration", type=float, default=5.0, help="auv-hil model seconds (default: 5)")
+    ap.add_argument("--duration", type=float, default=5.0, help="auv-hil lockstep model s (default: 5)")
+    ap.add_argument("--realtime", type=float, default=0.0,
+                    help="real-time run length, wall s (default: 0, none)")
+    ap.add_argument("--load", type=int, default=2, help="CPU-bound processes beside the loaded real-time run")
     ap.add_argument("--timeout", type=float, default=300.0, help="wall s per auv-hil run (default: 300)")
     ap.add_argument("--profile", action="store_true", help="also one auv-hil run under cProfile")
+    ap.add_argument("--only", default="pingpong,hil,realtime,controllers",
+                    help="comma-separated parts to run")
+    ap.add_argument("--serve", help=argparse.SUPPRESS)
+    ap.add_argument("--busy", type=float, default=0.0, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.serve:
+        serve(args.serve, args.busy)
+        return
+    parts = set(args.only.split(","))
     sizes = wire_sizes()
     print(f"datagrams: ODOMETRY {sizes[0]} B, SET_ACTUATOR_CONTROL_TARGET {sizes[1]} B; "
-          f"{args.runs} runs each, {args.round_trips} round trips per ping-pong run, "
-          f"auv-hil {args.duration:g} s model time")
-    rates: dict[str, list[float]] = {kind: [] for kind in PINGPONGS}
-    summaries: list[dict[str, Any]] = []
-    for _ in range(args.runs):  # interleaved, so a burst of load does not land on one figure only
-        for kind in PINGPONGS:
-            rates[kind].append(pingpong(kind, args.round_trips, sizes))
-        summaries.append(hil_run(args.duration, args.timeout))
-    med = {kind: figure(kind, v, "round trips/s") for kind, v in rates.items()}
-    med["hil"] = figure("auv-hil", [s["steps_per_s"] for s in summaries], "steps/s")
-    print_link(summaries)
-    print(f"ratios: auv-hil / pymavlink {med['hil'] / med['pymavlink']:.3f}, "
-          f"auv-hil / udp {med['hil'] / med['udp']:.3f}, "
-          f"codec / pymavlink {med['codec'] / med['pymavlink']:.3f}")
+          f"{args.runs} runs each; ping-pongs {args.round_trips} round trips; "
+          f"auv-hil {args.duration:g} s of model time at dt = 1 ms; "
+          f"poll = busy wait {BUSY_S * 1e6:g} us, then select()")
+    rates: dict[str, list[float]] = {k: [] for k in PINGPONGS} if "pingpong" in parts else {}
+    hils: dict[str, list[dict[str, Any]]] = {k: [] for k in HIL_VARIANTS} if "hil" in parts else {}
+    for _ in range(args.runs):
+        for kind in rates:
+            rates[kind].append(pingpong(kind, args.round_trips))
+        for name, extra in HIL_VARIANTS.items() if hils else ():
+            hils[name].append(hil_run(args.duration, extra, args.timeout))
+    report(rates, hils)
+    if "realtime" in parts and args.realtime > 0:
+        realtime(args.realtime, args.load, args.timeout)
+    if "controllers" in parts:
+        run_controllers()
+    memory_per_step()
     if args.profile:
         profile_hil(args.duration, args.timeout)
+
+
+def report(rates: dict[str, list[float]], hils: dict[str, list[dict[str, Any]]]) -> None:
+    med = {kind: figure(kind, v, "round trips/s") for kind, v in rates.items()}
+    for name, runs in hils.items():
+        med[name] = figure(name, [control_rate(s) for s in runs], "steps/s (control phase)")
+    for name, runs in hils.items():
+        print_hil_detail(name, runs)
+    pairs = [("hil", "pymavlink/poll"), ("hil", "pymavlink/sleep"), ("hil", "udp/poll"), ("hil", "udp/sleep"),
+             ("codec/poll", "pymavlink/poll"), ("codec/poll", "codec-pymavlink/poll"),
+             ("hil --signing", "hil"), ("hil --busy-wait 0", "hil"), ("hil --no-recording", "hil")]
+    shown = [f"{a} / {b} {med[a] / med[b]:.3f}" for a, b in pairs if a in med and b in med and med[b] > 0]
+    if shown:
+        print("ratios of medians: " + "; ".join(shown))
 
 
 if __name__ == "__main__":
