@@ -43,6 +43,7 @@ import shutil
 import sys
 import threading
 import uuid
+from array import array
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -89,13 +90,14 @@ class TelemetryError(OSError):
 
 
 class _Series:
-    """Buffered samples of one scalar signal."""
+    """Buffered samples of one scalar signal, as float64 arrays: numpy reads them without a
+    copy, and rerun converts a numpy column in 30 us where a list of 1000 floats took 100 us."""
 
     __slots__ = ("sent", "t", "v")
 
     def __init__(self) -> None:
-        self.t: list[float] = []
-        self.v: list[float] = []
+        self.t = array("d")
+        self.v = array("d")
         self.sent = 0
 
 
@@ -162,7 +164,7 @@ class Telemetry:
         connect_url: str | None = None,
         application_id: str = "auv_autopilot",
         recording_name: str | None = None,
-        batch_size: int = 1000,
+        batch_size: int = 5000,
         clock: Clock = WALL,
         segment_s: float | None = SEGMENT_S,
     ) -> None:
@@ -256,7 +258,7 @@ class Telemetry:
         series.t.append(t)
         series.v.append(value)
         if len(series.t) >= self._batch_size:
-            self._send_series(name, series)
+            self._send_series(name, series, {})
         if self._timed:
             self._flush_if_due()
 
@@ -266,12 +268,17 @@ class Telemetry:
         # Inlined scalar(): this is the per-step hot path, called with a few dozen signals.
         all_series = self._series
         batch_size = self._batch_size
+        full: list[tuple[str, _Series]] = []
         for name, value in values.items():
             series = all_series.get(name) or self._new_series(name)
             series.t.append(t)
             series.v.append(value)
             if len(series.t) >= batch_size:
-                self._send_series(name, series)
+                full.append((name, series))
+        if full:
+            times: dict[bytes, rr.TimeColumn] = {}  # signals logged together share one time column
+            for name, series in full:
+                self._send_series(name, series, times)
         if self._timed:
             self._flush_if_due()
 
@@ -304,9 +311,10 @@ class Telemetry:
 
     def flush(self) -> None:
         """Send everything buffered to the recording (does not wait for it to reach the file)."""
+        times: dict[bytes, rr.TimeColumn] = {}
         for name, series in self._series.items():
             if series.t:
-                self._send_series(name, series)
+                self._send_series(name, series, times)
         for name, path in self._paths.items():
             if path.t:
                 self._send_path(name, path)
@@ -453,12 +461,18 @@ class Telemetry:
             self._log_static(name, rr.LineStrips2D.from_fields(colors=color, radii=radii))
         return path
 
-    def _send_series(self, name: str, series: _Series) -> None:
+    def _send_series(self, name: str, series: _Series, times: dict[bytes, rr.TimeColumn]) -> None:
+        """`times`: time columns already built in this flush, by their times' bytes (the per-step
+        signals all have the same times: their column is built once, not once per signal)."""
         if self._rec is not None:
-            self._send(name, [_duration_column(series.t)], rr.Scalars.columns(scalars=series.v))
+            key = series.t.tobytes()
+            column = times.get(key)
+            if column is None:
+                column = times[key] = _duration_column(series.t)
+            self._send(name, [column], rr.Scalars.columns(scalars=np.frombuffer(series.v)))
         series.sent += len(series.t)
-        series.t = []
-        series.v = []
+        series.t = array("d")
+        series.v = array("d")
 
     def _send_path(self, name: str, path: _Path) -> None:
         strips = _segments(path)

@@ -1,6 +1,7 @@
 """MAVLink 2 codec: typed messages (link.messages) <-> bytes, through pymavlink, and through
-link.lean for the per-step messages (ODOMETRY, SET_ACTUATOR_CONTROL_TARGET, ATTITUDE,
-LOCAL_POSITION_NED).
+link.lean for the telemetry and commands of every step (ODOMETRY, SET_ACTUATOR_CONTROL_TARGET,
+ATTITUDE, LOCAL_POSITION_NED, and the secondary GLOBAL_POSITION_INT, SERVO_OUTPUT_RAW,
+ACTUATOR_OUTPUT_STATUS).
 
 The rest of the system calls only `encode` and `decode`. Each `_enc_*` gives a message's
 field values in pymavlink's `fieldnames` order, which either pymavlink's message class or
@@ -346,10 +347,13 @@ def _dec_sys_status(pm: Any) -> m.SysStatus:
                        (pm.errors_count1, pm.errors_count2, pm.errors_count3, pm.errors_count4))
 
 
+_NO_SERVOS = (0,) * 8
+
+
 def _enc_servo(s: m.ServoOutputRaw) -> Values:
     pwm = [_int(x, U16) for x in s.pwm_us[:8]] + [0] * (8 - len(s.pwm_us))
     # time_usec is a uint32 here: a clock that wraps (after 71.6 min), as _ms's does
-    return (_us(s.time_s) & 0xFFFFFFFF, 0, *pwm)
+    return (_us(s.time_s) & 0xFFFFFFFF, 0, *pwm, *_NO_SERVOS)  # servo9-16: extensions, unused
 
 
 def _dec_servo(pm: Any) -> m.ServoOutputRaw:

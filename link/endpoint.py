@@ -152,8 +152,6 @@ class Endpoint:
             self._stop.raise_if_stopped()
         if self.faulty is not None:
             self.faulty.pump()
-        if self.tlog is not None:
-            self.tlog.flush()  # what was sent and received before this poll: off the step's path
         out: list[Received] = []
         recv, codec, datagram, heard = self.raw.recv, self.codec, self.datagram, self._heard
         decode, frames, tlog = codec.decode, codec.frames, self.tlog
@@ -210,7 +208,11 @@ class Endpoint:
         """poll(), waiting up to `timeout` seconds for the first datagram: polling for the
         first `busy_wait_s` of it (WaitConfig), then asleep."""
         out = self.poll()
-        if out or timeout <= 0:
+        if out:
+            return out
+        if self.tlog is not None:
+            self.tlog.flush()  # nothing to do but wait: the records of the step just done go now
+        if timeout <= 0:
             return out
         if self.busy_wait_s > 0:
             start = self.clock.now()

@@ -40,6 +40,11 @@ LEAN_CLASSES: tuple[type[Any], ...] = (
     mavlink2.MAVLink_set_actuator_control_target_message,
     mavlink2.MAVLink_attitude_message,
     mavlink2.MAVLink_local_position_ned_message,
+    # the secondary telemetry (every few steps, at --telemetry-rate): pymavlink's parser took
+    # 12 us for each, and a step that brought them decoded them before it controlled
+    mavlink2.MAVLink_global_position_int_message,
+    mavlink2.MAVLink_servo_output_raw_message,
+    mavlink2.MAVLink_actuator_output_status_message,
 )
 
 MAGIC = mavlink2.PROTOCOL_MARKER_V2

@@ -2,12 +2,13 @@
 timestamp in microseconds since the Unix epoch, then the raw MAVLink packet.
 
 Records are kept in memory until `flush()` and then go to the file in one unbuffered write
-of whole records (the endpoint flushes once per poll: one system call a step instead of one
-a packet), so a process killed at any moment (kill -9 included: the kernel finishes a write
-it has begun) leaves a log that is whole up to its last flushed record, and loses at most
-the packets of its last poll; pymavlink's mavlogfile reads it. A short write (a full disk)
-is cut back to the last whole record and ends the log, with a warning, rather than leave a
-torn one. `MAX_PENDING` records at most wait in memory, so a writer nobody flushes stays bounded.
+of whole records. The endpoint flushes when it has nothing to do but wait for the peer: one
+system call a step instead of one a packet, and off the step's path. So a process killed at
+any moment (kill -9 included: the kernel finishes a write it has begun) leaves a log that is
+whole up to its last flushed record, losing at most the packets since its last wait;
+pymavlink's mavlogfile reads it. A short write (a full disk) is cut back to the last whole
+record and ends the log, with a warning, rather than leave a torn one. At most `MAX_PENDING`
+records wait in memory, so a writer nobody flushes stays bounded.
 
 With signing on, the log holds signed frames (replayable, within the signing rules' limits,
 and material for an offline attack on the key), so it is private: `private=True` makes it

@@ -147,6 +147,11 @@ class UdpTransport:
         """The next datagram, the target's first (udpout); `from_peer` says whose it was."""
         peer = self.peer_sock
         if peer is not None:
+            if not self._poller.poll(0):  # type: ignore[union-attr]
+                # nothing on either socket: one system call, where two failing receives cost
+                # twice as much (each raises BlockingIOError)
+                self._peer_skip = 0
+                return None
             if self._peer_skip <= 0:
                 try:
                     data = peer.recv(MAX_DATAGRAM)
@@ -195,7 +200,12 @@ class UdpTransport:
         # A peer gone or a full buffer loses this datagram, as UDP may. (try/except rather
         # than contextlib.suppress: this runs for every datagram, and try costs nothing.)
         sendto = self.sock.sendto
-        if self.target is not None:
+        if self.peer_sock is not None:  # udpout: the connected socket (same port), no address to resolve
+            try:  # noqa: SIM105
+                self.peer_sock.send(data)
+            except (BlockingIOError, ConnectionRefusedError):
+                pass
+        elif self.target is not None:
             try:  # noqa: SIM105
                 sendto(data, self.target)
             except (BlockingIOError, ConnectionRefusedError):

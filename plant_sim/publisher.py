@@ -101,9 +101,9 @@ class Publisher:
 
     def step(self, s: PlantState, k: int) -> None:
         """The state after step k."""
-        self.trace.add(s)
         if self.telemetry is TelemetryKind.ODOMETRY:
-            self.odometry(s)
+            self.odometry(s)  # first: the controller is waiting for it
+        self.trace.add(s)
         if self.telemetry is TelemetryKind.ARDUPILOT or k % self.secondary_every == 0:
             self._secondary(s, k)
 

@@ -21,13 +21,14 @@ PERCENTILES = (50, 99)
 
 
 def figures_us(values: array) -> dict[str, float | int]:
-    """count, p50, p99 and max of wall-second samples, in microseconds."""
+    """count, p50, p99, mean and max of wall-second samples, in microseconds."""
     if not values:
         return {"count": 0}
     data = np.frombuffer(values, dtype=float) * 1e6
     out: dict[str, float | int] = {"count": len(values)}
     for p, v in zip(PERCENTILES, np.percentile(data, PERCENTILES), strict=True):
         out[f"p{p}_us"] = round(float(v), 1)
+    out["mean_us"] = round(float(data.mean()), 1)
     out["max_us"] = round(float(data.max()), 1)
     return out
 

@@ -34,10 +34,9 @@ KEY = bytes(range(32))
 OTHER_KEY = bytes(range(1, 33))
 LEAN = list(lean.LEAN_CLASSES)
 # Other classes, each made lean in the test only: the layout code is generic (extension fields,
-# no arrays, one long array, signed integers), not written for the four it is used for.
+# no arrays, one long array, signed integers), not written for the ones it is used for.
 OTHERS = [mavlink2.MAVLink_heartbeat_message, mavlink2.MAVLink_sys_status_message,
-          mavlink2.MAVLink_actuator_output_status_message, mavlink2.MAVLink_command_long_message,
-          mavlink2.MAVLink_global_position_int_message, mavlink2.MAVLink_servo_output_raw_message]
+          mavlink2.MAVLink_command_long_message, mavlink2.MAVLink_command_ack_message]
 LAYOUTS = {cls: lean.BY_CLASS.get(cls) or lean.Lean(cls) for cls in LEAN + OTHERS}
 
 FLT_MAX = struct.unpack("<f", b"\xff\xff\x7f\x7f")[0]
@@ -138,7 +137,9 @@ def pymavlink_parse(frame: bytes) -> Any:
 
 # --- layouts ------------------------------------------------------------------------------
 def test_layouts_come_from_pymavlink_classes():
-    assert sorted(lean.BY_ID) == [30, 32, 139, 331]  # ATTITUDE, LOCAL_POSITION_NED, the two per-step
+    # ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, SERVO_OUTPUT_RAW, SET_ACTUATOR_CONTROL_TARGET,
+    # ODOMETRY, ACTUATOR_OUTPUT_STATUS
+    assert sorted(lean.BY_ID) == [30, 32, 33, 36, 139, 331, 375]
     for cls, layout in lean.BY_CLASS.items():
         assert lean.BY_ID[cls.id] is layout
         assert (layout.name, layout.size, layout.crc_extra) == (cls.msgname, cls.unpacker.size,
@@ -302,6 +303,9 @@ def messages() -> st.SearchStrategy[Any]:
                   st.one_of(st.none(), i), i),
         st.builds(m.Attitude, f, f, f, f, f, f, f),
         st.builds(m.LocalPositionNed, f, f, f, f, f, f, f),
+        st.builds(m.GlobalPosition, f, f, f, f, f, f, f, f, f),
+        st.builds(m.ServoOutputRaw, f, st.lists(i, max_size=8).map(tuple)),
+        st.builds(m.ActuatorOutputs, f, st.lists(f, max_size=32).map(tuple)),
         st.builds(m.Heartbeat, st.integers(0, 255), st.integers(0, 255)))  # a pymavlink-path one between
 
 

@@ -410,7 +410,7 @@ def test_link_stamps_and_signing_follow_the_injected_clock(tmp_path):
                   faults=FaultSpec(delay=0.2), clock=clock) as ep:
         ep.send(m.Heartbeat(m.MAV_TYPE_ONBOARD_CONTROLLER, m.MAV_AUTOPILOT_INVALID))
         assert ep.faulty.next_due() == pytest.approx(5.2, abs=1e-12)  # held 0.2 s of this clock
-        ep.poll()  # the tlog is written once per poll
+        ep.receive(0.0)  # nothing came: the tlog is written while the endpoint waits
         (msg,) = tlog_messages(tmp_path / "t.tlog")
         assert msg._timestamp == pytest.approx(clock.unix(), abs=1e-6)  # the record's stamp: unix()
         stamp = int.from_bytes(bytes(msg.get_msgbuf())[-12:-6], "little")

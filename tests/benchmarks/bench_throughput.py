@@ -415,7 +415,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=5, help="runs of each figure (default: 5)")
     ap.add_argument("--round-trips", type=int, default=5000, help="per ping-pong run (default: 5000)")
-    ap.add_argument("--duration", type=float, default=5.0, help="auv-hil lockstep model s (default: 5)")
+    ap.add_argument("--duration", type=float, default=20.0,
+                    help="auv-hil lockstep model s (default: 20, the paper's run)")
     ap.add_argument("--realtime", type=float, default=0.0,
                     help="real-time run length, wall s (default: 0, none)")
     ap.add_argument("--load", type=int, default=2, help="CPU-bound processes beside the loaded real-time run")
