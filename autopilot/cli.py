@@ -110,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
         settings = settings_from(args)
         core = settings.core()
         run_dir = args.run_dir or default_run_dir()
+        settings.wait.apply()  # before the link opens: a refusal leaves nothing behind
         with Endpoint(args.connect, args.system, args.component, tlog=args.tlog, signing=signing_from(args),
                       faults=settings.faults, stop=stop, wait=settings.wait) as link:
             # Created once the link is open: a refused start leaves no empty run directory.

@@ -1,10 +1,17 @@
 """Batched rerun telemetry: every named signal becomes a rerun entity on the ``model_time`` timeline.
 
 One ``rr.log`` of a scalar costs about 40 us, far too much for a control loop running at
-thousands of steps per second, so samples are buffered per signal in plain lists and sent with
-``send_columns`` (about 0.1 us a value) when a signal's buffer reaches ``batch_size``, when
-``flush()`` is called, and at ``close()``. With a live viewer attached, everything buffered is
-also flushed every ``LIVE_FLUSH_INTERVAL_S`` of wall-clock time so the plots keep moving.
+thousands of steps per second, so samples are buffered per signal in float64 arrays and sent
+with ``send_columns`` when a signal's buffer reaches ``batch_size``, when ``flush()`` is
+called, and at ``close()``. With a live viewer attached, everything buffered is also sent
+every ``LIVE_FLUSH_INTERVAL_S`` of wall-clock time so the plots keep moving.
+
+A send costs about 100 us a signal whatever its length (rerun's column conversion and call),
+so a batch of every signal at once stalled the loop for 3-15 ms (measured): at 1 kHz, a dozen
+missed steps. So a full buffer is cut off into a send queue, and each later call that logs a
+sample sends one queued signal: the loop pays one send a step at most. Signals cut at the same
+moment (those logged together every step) share one time column. `flush()` and `close()` send
+everything at once.
 
 Conventions:
 
@@ -22,12 +29,12 @@ Conventions:
 Killed (kill -9, power loss) a process cannot write the footer rerun puts at the end of a file,
 and ``rerun rrd verify`` refuses a file without one. So, beside the one file finished at
 ``close()``, the same recording also goes to crash segments: ``<stem>.segments/NNNN-<id>.rrd``
-next to the file, a new one every ``segment_s`` (``SEGMENT_S``) of wall time, everything
-buffered flushed into the segment first and the segment finished (footer written) when the
-next one opens. After a kill every segment but the newest is a complete file that verifies
-and opens in the viewer (together: they share one recording id); what is at risk is the
-newest segment, at most ``segment_s`` of wall time plus what rerun had not yet written.
-A clean ``close()`` deletes the segments: the main file is complete then.
+next to the file, a new one every ``segment_s`` (``SEGMENT_S``) of wall time (plus the few
+calls that send what was buffered into it first, a signal a call), and the segment finished
+(footer written) when the next one opens. After a kill every segment but the newest is a
+complete file that verifies and opens in the viewer (together: they share one recording
+id); what is at risk is the newest segment, at most ``segment_s`` of wall time plus what
+rerun had not yet written. A clean ``close()`` deletes the segments: the main file is complete then.
 
 With no file and no viewer the recorder is a no-op that still counts samples, so tests and
 benchmarks can switch logging off without changing the loop.
@@ -44,6 +51,7 @@ import sys
 import threading
 import uuid
 from array import array
+from collections import deque
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -181,6 +189,9 @@ class Telemetry:
         self._closed = False
         self._live = spawn_viewer or connect_url is not None
         self._next_live_flush = self._clock.now() + LIVE_FLUSH_INTERVAL_S
+        self._queue: deque[tuple[str, array, array]] = deque()  # cut-off (name, t, v): one sent a call
+        self._times: dict[bytes, rr.TimeColumn] = {}  # time columns of the queued batches, by their times
+        self._rotation_due = False  # a crash segment starts once the queue is sent
         self._rec: rr.RecordingStream | None = None
         # Crash segments (see the module's docstring): a second stream of the same recording.
         self._segment_s = segment_s if self.rrd_path is not None and segment_s else None
@@ -258,7 +269,9 @@ class Telemetry:
         series.t.append(t)
         series.v.append(value)
         if len(series.t) >= self._batch_size:
-            self._send_series(name, series, {})
+            self._cut(name, series)
+        if self._queue:
+            self._send_queued()
         if self._timed:
             self._flush_if_due()
 
@@ -268,17 +281,14 @@ class Telemetry:
         # Inlined scalar(): this is the per-step hot path, called with a few dozen signals.
         all_series = self._series
         batch_size = self._batch_size
-        full: list[tuple[str, _Series]] = []
         for name, value in values.items():
             series = all_series.get(name) or self._new_series(name)
             series.t.append(t)
             series.v.append(value)
             if len(series.t) >= batch_size:
-                full.append((name, series))
-        if full:
-            times: dict[bytes, rr.TimeColumn] = {}  # signals logged together share one time column
-            for name, series in full:
-                self._send_series(name, series, times)
+                self._cut(name, series)
+        if self._queue:
+            self._send_queued()
         if self._timed:
             self._flush_if_due()
 
@@ -311,10 +321,9 @@ class Telemetry:
 
     def flush(self) -> None:
         """Send everything buffered to the recording (does not wait for it to reach the file)."""
-        times: dict[bytes, rr.TimeColumn] = {}
-        for name, series in self._series.items():
-            if series.t:
-                self._send_series(name, series, times)
+        self._cut_all()
+        while self._queue:
+            self._send_queued()
         for name, path in self._paths.items():
             if path.t:
                 self._send_path(name, path)
@@ -358,11 +367,47 @@ class Telemetry:
 
     def _flush_if_due(self) -> None:
         now = self._clock.now()
-        if now >= self._next_segment:
-            self.flush()
-            self._rotate()
+        if now >= self._next_segment and not self._rotation_due:
+            # everything so far into this segment (a send a call), then the next segment
+            self._cut_all()
+            self._rotation_due = True
+            self._rotate_if_sent()
         elif self._live and now >= self._next_live_flush:
-            self.flush()
+            self._cut_all()
+            self._next_live_flush = now + LIVE_FLUSH_INTERVAL_S
+
+    def _cut(self, name: str, series: _Series) -> None:
+        """Hand a signal's buffer to the send queue; the signal starts a new one."""
+        self._queue.append((name, series.t, series.v))
+        series.sent += len(series.t)
+        series.t = array("d")
+        series.v = array("d")
+
+    def _cut_all(self) -> None:
+        for name, series in self._series.items():
+            if series.t:
+                self._cut(name, series)
+
+    def _send_queued(self) -> None:
+        """Send the oldest queued buffer; after the last, a due segment rotation."""
+        name, t, v = self._queue.popleft()
+        if self._rec is not None:
+            key = t.tobytes()
+            column = self._times.get(key)
+            if column is None:
+                column = self._times[key] = _duration_column(t)
+            self._send(name, [column], rr.Scalars.columns(scalars=np.frombuffer(v)))
+        if not self._queue:
+            self._times.clear()
+            self._rotate_if_sent()
+
+    def _rotate_if_sent(self) -> None:
+        if self._rotation_due and not self._queue:
+            for name, path in self._paths.items():
+                if path.t:
+                    self._send_path(name, path)
+            self._rotation_due = False
+            self._rotate()
 
     def _send(self, entity: str, indexes: list[rr.TimeColumn], columns: object) -> None:
         assert self._rec is not None
@@ -460,19 +505,6 @@ class Telemetry:
             radii = rr.components.Radius.ui_points(_PATH_RADIUS_UI)
             self._log_static(name, rr.LineStrips2D.from_fields(colors=color, radii=radii))
         return path
-
-    def _send_series(self, name: str, series: _Series, times: dict[bytes, rr.TimeColumn]) -> None:
-        """`times`: time columns already built in this flush, by their times' bytes (the per-step
-        signals all have the same times: their column is built once, not once per signal)."""
-        if self._rec is not None:
-            key = series.t.tobytes()
-            column = times.get(key)
-            if column is None:
-                column = times[key] = _duration_column(series.t)
-            self._send(name, [column], rr.Scalars.columns(scalars=np.frombuffer(series.v)))
-        series.sent += len(series.t)
-        series.t = array("d")
-        series.v = array("d")
 
     def _send_path(self, name: str, path: _Path) -> None:
         strips = _segments(path)

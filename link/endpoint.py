@@ -52,10 +52,33 @@ class WaitConfig:
 
     busy_wait: float = opt(200.0, "poll this long for the peer's next datagram before sleeping "
                                   "(0: sleep at once); costs up to this much CPU per wait", "wall us")
+    rt_priority: int = opt(0, "SCHED_FIFO priority (1-99) of this process, so that CPU-bound "
+                              "neighbours do not delay its steps (needs CAP_SYS_NICE); 0: the normal "
+                              "scheduler")
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.busy_wait) and 0 <= self.busy_wait <= 1e4):
             raise ValueError(f"--busy-wait must be between 0 and 10000 us, got {self.busy_wait}")
+        if not 0 <= self.rt_priority <= 99:
+            raise ValueError(f"--rt-priority must be 0 (off) or 1-99, got {self.rt_priority}")
+
+    def apply(self) -> None:
+        """Put this process under SCHED_FIFO at `rt_priority` (nothing when 0).
+
+        Beside two CPU-bound processes on this 2-core machine, a 1 kHz real-time run began its
+        steps up to 4 ms late (p99) under the normal scheduler and 0.1 ms late under SCHED_FIFO
+        (tests/benchmarks/bench_throughput.py). A busy wait is bounded (at most 10 ms), and the
+        kernel's real-time throttling (sched_rt_runtime_us) leaves the rest of the system 5 %
+        of each second whatever happens. PX4 on Linux asks for FIFO priorities the same way.
+        """
+        if self.rt_priority == 0:
+            return
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.rt_priority))
+        except (OSError, AttributeError) as e:
+            reason = getattr(e, "strerror", None) or str(e)
+            raise OSError(f"cannot run at --rt-priority {self.rt_priority}: {reason} "
+                          "(SCHED_FIFO needs CAP_SYS_NICE, e.g. root)") from None
 
     @property
     def busy_wait_s(self) -> float:

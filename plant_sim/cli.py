@@ -47,6 +47,7 @@ def main(argv: list[str] | None = None) -> int:
         settings, signing = settings_from(args), signing_from(args)
         if args.check:
             return EXIT_OK
+        settings.wait.apply()  # before the link opens: a refusal leaves nothing behind
         with Endpoint(args.connect, args.system, args.component, tlog=args.tlog, signing=signing,
                       faults=settings.faults, stop=stop, wait=settings.wait) as link:
             vehicle = Vehicle(settings.vehicle, Plant(settings.plant), link)

@@ -22,9 +22,10 @@ on one figure only; each figure is the median (min, max) over --runs.
    `--no-recording`. Each gives the control phase's steps/s (1 / the mean wall time between
    states, from summary.json: start-up and arming excluded) and the whole command's.
 3. Real time (--realtime S > 0): `auv-hil --mode realtime` for S s at dt = 1 ms, quiet and
-   then beside --load CPU-bound processes: the vehicle's step-start lateness (jitter),
-   state-to-command latency and missed steps (plant_sim.timing), and the CPU the two
-   processes used per wall second (what busy waiting costs).
+   then beside --load CPU-bound processes (as root, both also with `--rt-priority`): the
+   vehicle's step-start lateness (jitter), state-to-command latency and missed steps
+   (plant_sim.timing), and the CPU the two processes used per wall second (what busy waiting
+   costs).
 4. Controllers: each law's step as the autopilot pays it (tests/benchmarks/bench_controllers.py).
 5. --profile: one auv-hil run with each child under cProfile, each side's top functions.
 
@@ -38,6 +39,7 @@ import contextlib
 import io
 import json
 import math
+import os
 import pstats
 import resource
 import select
@@ -75,6 +77,7 @@ HIL_VARIANTS: dict[str, list[str]] = {
     "hil --no-recording": ["--no-recording"],
 }
 BURNER = "while True: pass"
+RT_PRIORITY = 10  # SCHED_FIFO priority of both sides in the --rt-priority real-time runs
 WRAPPER = """\
 import cProfile, runpy, sys
 mod, out = sys.argv[1], sys.argv[2]
@@ -314,11 +317,15 @@ def burners(n: int):
 def realtime(seconds: float, load: int, timeout: float) -> None:
     print(f"\nreal time: auv-hil --mode realtime, {seconds:g} s at dt = 1 ms (1 kHz), busy wait "
           f"{BUSY_S * 1e6:g} us")
-    for label, n in (("quiet", 0), (f"beside {load} CPU-bound processes", load)):
-        if label != "quiet" and load <= 0:
+    cases = [("quiet", 0, []), (f"beside {load} CPU-bound processes", load, [])]
+    if os.geteuid() == 0:  # SCHED_FIFO needs CAP_SYS_NICE
+        cases += [(f"beside {load}, --rt-priority {RT_PRIORITY}", load, ["--rt-priority", str(RT_PRIORITY)]),
+                  (f"quiet, --rt-priority {RT_PRIORITY}", 0, ["--rt-priority", str(RT_PRIORITY)])]
+    for label, n, extra in cases:
+        if n > 0 and load <= 0:
             continue
         with burners(n):
-            s = hil_run(seconds, ["--mode", "realtime"], timeout)
+            s = hil_run(seconds, ["--mode", "realtime", *extra], timeout)
         t = s["vehicle"]["timing"]
         late, lat = t.get("lateness", {}), t.get("latency", {})
         print(f"  {label}: steps {s['vehicle']['steps']}, missed {t.get('missed_steps')}, "
