@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from array import array
 from collections import namedtuple
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -109,7 +109,7 @@ class AutopilotCore:
         self._t_prev = t
         psi = unwrap_yaw(meas.psi, self._psi_prev)
         if psi != meas.psi:
-            meas = replace(meas, psi=psi)
+            meas = meas._replace(psi=psi)
         self._psi_prev = psi
         if self.estimator is not None:
             meas = self.estimator(meas, dt)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 from autopilot.reference import ReferenceSample
 
@@ -13,9 +13,9 @@ class GainError(ValueError):
     """Controller gains that are out of range or fail a design condition."""
 
 
-@dataclass(frozen=True, slots=True)
-class Measurement:
-    """The vehicle state as the autopilot measures it, SI units.
+class Measurement(NamedTuple):
+    """The vehicle state as the autopilot measures it, SI units. A named tuple (immutable, read
+    by name): one or two are built every step, in 0.4 us where a frozen dataclass took 1.4 us.
 
     y (m, east) and psi (rad, clockwise from north) are the tracked outputs; v (m/s) and
     r (rad/s) the body sway speed and yaw rate; ydot (m/s) the east speed over ground.
@@ -33,10 +33,8 @@ class Measurement:
     psidd: float = math.nan
 
     def with_accelerations(self, ydd: float, psidd: float) -> Measurement:
-        """This measurement with ydd, psidd set: dataclasses.replace(self, ydd=.., psidd=..).
-
-        Once a step (AccelerationEstimator): replace scans the fields on every call and costs
-        twice a construction. A field added above must be passed on here too."""
+        """This measurement with ydd, psidd set (self._replace(ydd=.., psidd=..), written out:
+        once a step, in AccelerationEstimator). A field added above must be passed on here too."""
         return Measurement(self.t, self.y, self.psi, self.v, self.r, self.ydot, ydd, psidd)
 
 

@@ -12,7 +12,6 @@ prints the estimate's error against (c) and the tracking each gives.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 
 import numpy as np
 
@@ -33,7 +32,7 @@ def run(mode: str, tau: float, duration: float, dt: float) -> dict[str, float]:
         if not np.isnan(estimated.ydd):
             err_ydd.append(estimated.ydd - s.ydd)
             err_psidd.append(estimated.psidd - s.rdot)
-        return meas if mode == "estimated" else dataclasses.replace(meas, ydd=s.ydd, psidd=s.rdot)
+        return meas if mode == "estimated" else meas._replace(ydd=s.ydd, psidd=s.rdot)
 
     sim = cosim.CoSimulation(tables, measure)
     if mode == "exact":
