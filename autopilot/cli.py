@@ -18,7 +18,7 @@ from autopilot.summary import format_summary, tracking_summary, write_summary
 from link.clock import WALL
 from link.description import add_preset_arguments, layered
 from link.endpoint import Endpoint
-from link.process import EXIT_OK, OneLineParser, Stop, run_main
+from link.process import EXIT_OK, OneLineParser, Stop, run_main, settle_heap
 from link.signing import add_signing_args, signing_from
 
 if TYPE_CHECKING:
@@ -131,6 +131,7 @@ def control(args: argparse.Namespace, settings: Settings, core: AutopilotCore, l
     loop = ControlLoop(settings.loop, core, settings.actuation(), link, tel)
     start = WALL.now()
     try:
+        settle_heap()
         loop.run()
     finally:
         stop.defer()  # a stop from here on must not cut the summary or the recording short

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import logging
 import os
 import signal
@@ -106,6 +107,15 @@ class Stop:
         once the body has returned, so a stop at any moment still leaves whole outputs.
         """
         self.deferring = True
+
+
+def settle_heap() -> None:
+    """Before a process's loop: collect, then freeze what exists (modules, configuration,
+    rerun, numpy) out of the collector's way. A full collection then looks at the loop's own
+    objects only: it took 13-22 ms with everything imported (measured in both processes with
+    gc.callbacks), long enough to miss a dozen 1 kHz steps."""
+    gc.collect()
+    gc.freeze()
 
 
 def run_main(prog: str, body: Callable[[Stop], int]) -> int:

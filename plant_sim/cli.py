@@ -12,7 +12,7 @@ from pathlib import Path
 
 from link.description import add_preset_arguments, layered
 from link.endpoint import Endpoint
-from link.process import EXIT_OK, OneLineParser, Stop, run_main
+from link.process import EXIT_OK, OneLineParser, Stop, run_main, settle_heap
 from link.signing import add_signing_args, signing_from
 from plant_sim.config import OPTIONS, Settings
 from plant_sim.plant import Plant
@@ -52,6 +52,7 @@ def main(argv: list[str] | None = None) -> int:
                       faults=settings.faults, stop=stop, wait=settings.wait) as link:
             vehicle = Vehicle(settings.vehicle, Plant(settings.plant), link)
             try:
+                settle_heap()
                 vehicle.run()
             finally:
                 stop.defer()  # a stop from here on must not cut the records short
