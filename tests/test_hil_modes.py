@@ -17,11 +17,14 @@ def test_realtime_with_attitude_and_local_position_only(tmp_path, pair):
 
     At 100 Hz (dt = 10 ms, about ArduSub's attitude rate), a scheduler's delay of a few ms on a
     busy machine stays inside one period, so every state is answered before the next: the
-    command for state k applies from step k + 1, whatever the load. Measured: RMS e_y 2.35-2.36e-3 m,
-    e_psi 4.01e-3 rad after 1 s, on a quiet machine and beside two CPU-bound processes (at 1 kHz
-    the same run skipped 10-13 % of the states under that load)."""
+    command for state k applies from step k + 1, whatever the load. Measured: RMS e_y
+    2.66-2.68e-3 m, e_psi 3.22-3.23e-3 rad after 2 s, on a quiet machine and beside two CPU-bound
+    processes (at 1 kHz the same run skipped 10-13 % of the states under that load). The window
+    starts at 2 s because the transient depends on when control begins: after 1 s it still
+    held 2.35e-3 m when the autopilot took over at vehicle time 1.03 s and 3.8e-3 m at 0.36 s
+    (the autopilot now finds the vehicle at its first heartbeat); after 2 s the two agree."""
     p = pair(["--mode", "realtime", "--telemetry", "ardupilot", "--dt", "0.01"],
-             ["--transient", "1", "--dt", "0.01"], duration=4.0)
+             ["--transient", "2", "--dt", "0.01"], duration=4.0)
     p.wait_ok()
     summary = p.summary()
     # Every state of the 4 s seen (a scheduler's stall can make the autopilot skip a backlog),
