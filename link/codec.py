@@ -372,25 +372,22 @@ def _dec_outputs(pm: Any) -> m.ActuatorOutputs:
     return m.ActuatorOutputs(pm.time_usec * 1e-6, tuple(pm.actuator[:n]))
 
 
-# message type -> (pymavlink class, field values); link.lean packs the classes it has a layout for
-_ENCODERS: dict[type, tuple[type[Any], Callable[[Any], Values]]] = {
-    m.Odometry: (mavlink2.MAVLink_odometry_message, _enc_odometry),
-    m.ActuatorTarget: (mavlink2.MAVLink_set_actuator_control_target_message, _enc_target),
-    m.Heartbeat: (mavlink2.MAVLink_heartbeat_message, _enc_heartbeat),
-    m.CommandLong: (mavlink2.MAVLink_command_long_message, _enc_command),
-    m.CommandAck: (mavlink2.MAVLink_command_ack_message, _enc_ack),
-    m.StatusText: (mavlink2.MAVLink_statustext_message, _enc_statustext),
-    m.Attitude: (mavlink2.MAVLink_attitude_message, _enc_attitude),
-    m.LocalPositionNed: (mavlink2.MAVLink_local_position_ned_message, _enc_local),
-    m.GlobalPosition: (mavlink2.MAVLink_global_position_int_message, _enc_global),
-    m.SysStatus: (mavlink2.MAVLink_sys_status_message, _enc_sys_status),
-    m.ServoOutputRaw: (mavlink2.MAVLink_servo_output_raw_message, _enc_servo),
-    m.ActuatorOutputs: (mavlink2.MAVLink_actuator_output_status_message, _enc_outputs),
-}
-_DECODERS: dict[str, Callable[[Any], Any]] = {
-    "ODOMETRY": _dec_odometry, "SET_ACTUATOR_CONTROL_TARGET": _dec_target,
-    "HEARTBEAT": _dec_heartbeat, "COMMAND_LONG": _dec_command, "COMMAND_ACK": _dec_ack,
-    "STATUSTEXT": _dec_statustext, "ATTITUDE": _dec_attitude, "LOCAL_POSITION_NED": _dec_local,
-    "GLOBAL_POSITION_INT": _dec_global, "SYS_STATUS": _dec_sys_status,
-    "SERVO_OUTPUT_RAW": _dec_servo, "ACTUATOR_OUTPUT_STATUS": _dec_outputs,
-}
+# Each message this system speaks, once: its type, pymavlink's class (the wire layout, whose
+# msgname the parser reports), its field values and its decoder. link.lean packs and parses
+# the classes it has a layout for; pymavlink the rest.
+_MESSAGES: tuple[tuple[type, type[Any], Callable[[Any], Values], Callable[[Any], Any]], ...] = (
+    (m.Odometry, mavlink2.MAVLink_odometry_message, _enc_odometry, _dec_odometry),
+    (m.ActuatorTarget, mavlink2.MAVLink_set_actuator_control_target_message, _enc_target, _dec_target),
+    (m.Heartbeat, mavlink2.MAVLink_heartbeat_message, _enc_heartbeat, _dec_heartbeat),
+    (m.CommandLong, mavlink2.MAVLink_command_long_message, _enc_command, _dec_command),
+    (m.CommandAck, mavlink2.MAVLink_command_ack_message, _enc_ack, _dec_ack),
+    (m.StatusText, mavlink2.MAVLink_statustext_message, _enc_statustext, _dec_statustext),
+    (m.Attitude, mavlink2.MAVLink_attitude_message, _enc_attitude, _dec_attitude),
+    (m.LocalPositionNed, mavlink2.MAVLink_local_position_ned_message, _enc_local, _dec_local),
+    (m.GlobalPosition, mavlink2.MAVLink_global_position_int_message, _enc_global, _dec_global),
+    (m.SysStatus, mavlink2.MAVLink_sys_status_message, _enc_sys_status, _dec_sys_status),
+    (m.ServoOutputRaw, mavlink2.MAVLink_servo_output_raw_message, _enc_servo, _dec_servo),
+    (m.ActuatorOutputs, mavlink2.MAVLink_actuator_output_status_message, _enc_outputs, _dec_outputs),
+)
+_ENCODERS: dict[type, tuple[type[Any], Callable[[Any], Values]]] = {t: (c, e) for t, c, e, _ in _MESSAGES}
+_DECODERS: dict[str, Callable[[Any], Any]] = {c.msgname: d for _, c, _, d in _MESSAGES}
