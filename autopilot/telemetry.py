@@ -264,16 +264,7 @@ class Telemetry:
 
     def scalar(self, t: float, name: str, value: float) -> None:
         """Buffer one sample of signal ``name`` at model time ``t`` (s)."""
-        self._check_open()
-        series = self._series.get(name) or self._new_series(name)
-        series.t.append(t)
-        series.v.append(value)
-        if len(series.t) >= self._batch_size:
-            self._cut(name, series)
-        if self._queue:
-            self._send_queued()
-        if self._timed:
-            self._flush_if_due()
+        self.scalars(t, {name: value})
 
     def scalars(self, t: float, values: Mapping[str, float]) -> None:
         """Buffer one sample of each signal in ``values`` at model time ``t`` (s)."""
@@ -324,9 +315,7 @@ class Telemetry:
         self._cut_all()
         while self._queue:
             self._send_queued()
-        for name, path in self._paths.items():
-            if path.t:
-                self._send_path(name, path)
+        self._send_paths()
         self._next_live_flush = self._clock.now() + LIVE_FLUSH_INTERVAL_S
 
     def close(self) -> None:
@@ -403,9 +392,7 @@ class Telemetry:
 
     def _rotate_if_sent(self) -> None:
         if self._rotation_due and not self._queue:
-            for name, path in self._paths.items():
-                if path.t:
-                    self._send_path(name, path)
+            self._send_paths()
             self._rotation_due = False
             self._rotate()
 
@@ -505,6 +492,11 @@ class Telemetry:
             radii = rr.components.Radius.ui_points(_PATH_RADIUS_UI)
             self._log_static(name, rr.LineStrips2D.from_fields(colors=color, radii=radii))
         return path
+
+    def _send_paths(self) -> None:
+        for name, path in self._paths.items():
+            if path.t:
+                self._send_path(name, path)
 
     def _send_path(self, name: str, path: _Path) -> None:
         strips = _segments(path)

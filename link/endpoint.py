@@ -217,7 +217,7 @@ class Endpoint:
                 timeout = min(timeout, due - self.clock.now())
         stop = self._stop
         wakeup_fd = stop.wakeup_fd
-        fd = self._quiet_fd if self._flooded else self.raw.fileno()
+        fd = self._wait_fd()
         fds = [fd] if wakeup_fd is None else [fd, wakeup_fd]
         readable, _, _ = select.select(fds, [], [], max(timeout, 0.0))
         if stop.stopped is not None:
@@ -226,6 +226,10 @@ class Endpoint:
                     os.read(wakeup_fd, 512)  # drained, so a program finishing up does not spin
             stop.raise_if_stopped()
         return bool(readable) and fd in readable
+
+    def _wait_fd(self) -> int:
+        """What a wait watches: only the peer's socket once a poll had to drop a flood."""
+        return self._quiet_fd if self._flooded else self.raw.fileno()
 
     def receive(self, timeout: float) -> list[Received]:
         """poll(), waiting up to `timeout` seconds for the first datagram: polling for the
@@ -266,13 +270,13 @@ class Endpoint:
             due = faulty.next_due()
             if due is not None:
                 until = min(until, due)  # a delayed send due: poll() releases it
-        fds = [self._quiet_fd if self._flooded else self.raw.fileno()]
+        fds = [self._wait_fd()]
         for _ in range(BUSY_WAIT_MAX_LOOKS):
             if _select(fds, (), (), 0)[0]:
                 out = self.poll()
                 if out:
                     return out
-                fds[0] = self._quiet_fd if self._flooded else self.raw.fileno()
+                fds[0] = self._wait_fd()
             if clock.now() >= until:
                 break
         return []
