@@ -156,6 +156,10 @@ class Vehicle:
         self.reanchors = 0
         self.diverged: str | None = None  # why the plant was stopped, if it diverged
         self.timing = StepTiming(lockstep=cfg.mode is Mode.LOCKSTEP)
+        # The command window's edges (time_usec): this run's first state, and its newest one
+        # published (set by _publish, read for every command)
+        self.boot_us = self.publisher.stamp_us(0.0)
+        self.newest_us = self.publisher.stamp_us(plant.t)
 
     @property
     def refused(self) -> Any:
@@ -211,8 +215,7 @@ class Vehicle:
     def in_window(self, stamp: int) -> bool:
         """Whether a command stamped `stamp` (time_usec) can answer a state this vehicle published:
         not before its boot (its run's first state), not after its newest state."""
-        return (self.publisher.stamp_us(0.0) - STAMP_SLACK_US <= stamp
-                <= self.publisher.stamp_us(self.plant.t) + STAMP_SLACK_US)
+        return self.boot_us - STAMP_SLACK_US <= stamp <= self.newest_us + STAMP_SLACK_US
 
     def _on_target(self, tgt: m.ActuatorTarget, rx: m.Received, now: float) -> bool:
         """True if the command was obeyed (applied, or taken as the awaited step's in lockstep)."""
@@ -263,8 +266,13 @@ class Vehicle:
 
     def _publish(self) -> None:
         """The state after the step just taken, to the wire; its send time for StepTiming."""
+        self.newest_us = self.publisher.stamp_us(self.plant.t)
         self.publisher.step(self.plant.state(accelerations=False), self.plant.k)
-        self.timing.published(self.publisher.stamp_us(self.plant.t), self.clock.now())
+        self.timing.published(self.newest_us, self.clock.now())
+
+    def _say_state_again(self) -> None:
+        """The newest state once more (lockstep: waiting, or its answer lost)."""
+        self.publisher.odometry(self.plant.state(accelerations=False))
 
     def housekeeping(self, now: float) -> None:
         if self.report.due(now):
@@ -274,7 +282,7 @@ class Vehicle:
         if beat and self.cfg.mode is Mode.LOCKSTEP and not self.armed:
             # Waiting: the state once a second, so a controller sees where (and when) we are;
             # a restarted vehicle shows its boot time going backwards this way.
-            self.publisher.odometry(self.plant.state(accelerations=False))
+            self._say_state_again()
 
     def _status(self) -> tuple[int, tuple[int, int, int, int], float]:
         """SYS_STATUS's figures: refusals by slot, and the percentage of frames lost."""
@@ -301,7 +309,7 @@ class Vehicle:
 
     def await_command(self) -> tuple[float, float] | None:
         """Lockstep: the command for the current step, or None if disarmed meanwhile."""
-        self.awaited, self.arrived = self.publisher.stamp_us(self.plant.t), None
+        self.awaited, self.arrived = self.newest_us, None
         start = self.clock.now()
         deadline, resend = start + self.cfg.lockstep_timeout, start + self.cfg.lockstep_resend
         while self.arrived is None and self.armed:
@@ -310,7 +318,7 @@ class Vehicle:
                 raise PeerLostError(f"lockstep: no rudder command for step t = {self.plant.t:.6f} s within "
                                     f"{self.cfg.lockstep_timeout:g} s; is the autopilot running?")
             if now >= resend:  # a lost datagram: say the state again rather than stall
-                self.publisher.odometry(self.plant.state(accelerations=False))
+                self._say_state_again()
                 resend = now + self.cfg.lockstep_resend
             self._pump(min(deadline, resend) - now)
         return self.arrived
@@ -340,7 +348,7 @@ class Vehicle:
         resend = start + self.cfg.lockstep_resend if self.cfg.mode is Mode.LOCKSTEP else math.inf
         while self.armed and (now := self.clock.now()) < deadline:
             if now >= resend:
-                self.publisher.odometry(self.plant.state(accelerations=False))
+                self._say_state_again()
                 resend = now + self.cfg.lockstep_resend
             self._pump(min(0.05, max(resend - now, 0.0)))
 
