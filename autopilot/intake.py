@@ -62,13 +62,15 @@ class Poll:
     repeat: bool = False  # the last controlled state was said again
     restart_from_us: int | None = None  # set when the newest state is a restart; the stamp before
     others: list[m.Message] = field(default_factory=list)
+    skipped: list[int] | None = None  # stamps of the states the newest overtook (the loop counts
+    # those inside the run: a backlog before its first state or past its end is not the run's)
 
 
 class Intake:
     def __init__(self) -> None:
         self.vehicle: tuple[int, int] = (-1, -1)
         self.last_us = -1  # stamp of the last state controlled on
-        self.refused: Counter[str] = Counter()  # foreign, implausible/<field>, stale, skipped
+        self.refused: Counter[str] = Counter()  # foreign, implausible/<field>, stale (+ skipped: the loop's)
         self._attitude: m.Attitude | None = None
         self._odometry_seen = False
         self.old_heard = -1.0  # wall time of the last state on the time base followed
@@ -129,8 +131,10 @@ class Intake:
         if poll.restart_from_us is None:  # a state of the time base followed: it is alive
             self.candidate, self.old_heard = None, self._now
         if s.stamp_us > last:
-            if poll.newest is not None:
-                self.refused["skipped"] += 1  # overtaken within the same poll
+            if poll.newest is not None:  # overtaken within the same poll
+                if poll.skipped is None:
+                    poll.skipped = []
+                poll.skipped.append(poll.newest.stamp_us)
             poll.newest = s  # after a restart in this poll, a newer state of the new boot
         elif s.stamp_us < last:
             self.refused["stale"] += 1

@@ -117,8 +117,13 @@ class ControlLoop:
         self.act = dataclasses.replace(self.act, target_system=ids[0], target_component=ids[1])
 
     @property
+    def end(self) -> float:
+        """Run time (s) of the run's end: states from here on are past it."""
+        return self.cfg.duration - 0.5 * self.timebase.period
+
+    @property
     def done(self) -> bool:
-        return self.t >= self.cfg.duration - 0.5 * self.timebase.period
+        return self.t >= self.end
 
     # --- connection and arming --------------------------------------------------------
     def _send_heartbeat(self, now: float) -> None:
@@ -198,6 +203,16 @@ class ControlLoop:
         if poll.restart_from_us is not None:
             self._on_restart(poll)
         self._on_state(poll.newest, arrived)
+        if poll.skipped is not None:
+            self._count_skipped(poll.skipped)
+
+    def _count_skipped(self, stamps: list[int]) -> None:
+        """States a backlog held, overtaken by the newest: `skipped` counts those of the run,
+        run time 0 up to its end (with the states controlled, every state the run was sent)."""
+        end, run_time = self.end, self.timebase.run_time
+        run = sum(1 for us in stamps if 0.0 <= run_time(us) < end)
+        if run:
+            self.refused["skipped"] += run
 
     def _on_other(self, msg: m.Message) -> None:
         if isinstance(msg, m.ActuatorOutputs):
@@ -244,8 +259,6 @@ class ControlLoop:
             self.recorder.scalars(self.t, {f"vehicle/refused/{k}": float(v) for k, v in counts.items()})
 
     def _on_state(self, state: State, arrived: float) -> None:
-        if not self.timebase.started:
-            self.refused.pop("skipped", None)  # overtaken before the run's first state: not the run's
         if self.timebase.take(state.stamp_us):
             self.resyncs += 1
             self.core.resync(self.timebase.period)  # back after a gap: no law integrates across it

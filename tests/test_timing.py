@@ -424,3 +424,26 @@ def test_link_stamps_and_signing_follow_the_injected_clock(tmp_path):
     clock.advance(2e-3)
     rx2 = PymavlinkCodec(1, 1, SigningConfig(key), clock)
     assert rx2.decode(bytes(msg.get_msgbuf()), True) == [] and rx2.stats.replay == 1
+
+
+def test_autopilot_counts_as_skipped_only_the_backlog_inside_the_run():
+    """A backlog before the first controlled state and one across the run's end, each in one
+    poll: `skipped` counts only the states of run time 0 .. duration, so that with the states
+    controlled it is every state the run was sent (before, the 40 past the end counted: 99)."""
+    clock = SimClock()
+    veh = ScriptedVehicle(clock)
+    odometry = [m.Odometry((100_001_000 + 1000 * k) * 1e-6, 0.0, 0.0, 5.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+                for k in range(1050)]  # stamps 100.001 .. 101.050
+    for msg in odometry[:10]:  # 100.001 .. 100.010, all in the first poll after arming
+        veh.link.deliver(msg, 0.0005)
+    for k, msg in enumerate(odometry[10:950]):  # run time 0.001 .. 0.940, one a period
+        veh.link.deliver(msg, 0.011 + k * DT)
+    for msg in odometry[950:]:  # run time 0.941 .. 1.040, all at 1.05 s
+        veh.link.deliver(msg, 1.05)
+    loop = control_loop(clock, veh.link, duration=1.0, hold_timeout=1.0)
+    loop.run()
+
+    assert loop.time_bases()["vehicle_time_at_run_start_s"] == pytest.approx(100.010, abs=EPS)
+    assert loop.core.steps == 1 + 940  # run time 0, then 0.001 .. 0.940
+    assert loop.refused["skipped"] == 59  # 0.941 .. 0.999; not the 9 before 0 nor the 40 of 1.000 .. 1.039
+    assert loop.core.steps + loop.refused["skipped"] == 1000  # run time 0 .. 0.999, each once
