@@ -294,8 +294,7 @@ def _enc_statustext(s: m.StatusText) -> Values:
 
 
 def _dec_statustext(pm: Any) -> m.StatusText:
-    text = pm.text if isinstance(pm.text, str) else pm.text.decode(errors="replace")
-    return m.StatusText(pm.severity, text.rstrip("\x00"))
+    return m.StatusText(pm.severity, _text(pm.text))
 
 
 def _enc_attitude(a: m.Attitude) -> Values:
@@ -330,9 +329,10 @@ def _dec_global(pm: Any) -> m.GlobalPosition:
 
 
 def _enc_sys_status(s: m.SysStatus) -> Values:
-    # voltage: UINT16_MAX is "unknown", so a known voltage saturates one below it
+    # voltage: UINT16_MAX is "unknown", so a known voltage saturates one below it; current and
+    # remaining go out as the spec's "unknown", -1
     volt = 0xFFFF if math.isnan(s.voltage_v) else _int(s.voltage_v * 1000, (0, 0xFFFE))
-    return (0, 0, 0, _int(s.load_percent * 10, (0, 1000)), volt, -1, -1,
+    return (*(_int(x, U32) for x in s.sensors), _int(s.load_percent * 10, (0, 1000)), volt, -1, -1,
             _int(s.drop_rate_comm_percent * 100, (0, 10000)),
             _u16(s.errors_comm), *(_u16(c) for c in s.errors_count))
 
@@ -344,7 +344,9 @@ def _u16(count: int) -> int:
 def _dec_sys_status(pm: Any) -> m.SysStatus:
     volt = math.nan if pm.voltage_battery == 0xFFFF else pm.voltage_battery / 1000
     return m.SysStatus(pm.load / 10, volt, pm.errors_comm, pm.drop_rate_comm / 100,
-                       (pm.errors_count1, pm.errors_count2, pm.errors_count3, pm.errors_count4))
+                       (pm.errors_count1, pm.errors_count2, pm.errors_count3, pm.errors_count4),
+                       (pm.onboard_control_sensors_present, pm.onboard_control_sensors_enabled,
+                        pm.onboard_control_sensors_health))
 
 
 _NO_SERVOS = (0,) * 8
@@ -372,6 +374,114 @@ def _dec_outputs(pm: Any) -> m.ActuatorOutputs:
     return m.ActuatorOutputs(pm.time_usec * 1e-6, tuple(pm.actuator[:n]))
 
 
+def _enc_command_int(c: m.CommandInt) -> Values:
+    return (_int(c.target_system, U8), _int(c.target_component, U8), _int(c.frame, U8),
+            _int(c.command, U16), 0, 0, *c.params, _int(c.x, I32), _int(c.y, I32), c.z)
+
+
+def _dec_command_int(pm: Any) -> m.CommandInt:
+    return m.CommandInt(pm.command, (pm.param1, pm.param2, pm.param3, pm.param4), pm.x, pm.y, pm.z,
+                        pm.target_system, pm.target_component, pm.frame)
+
+
+def _enc_set_mode(c: m.SetMode) -> Values:
+    return (_int(c.target_system, U8), _int(c.base_mode, U8), _int(c.custom_mode, U32))
+
+
+def _dec_set_mode(pm: Any) -> m.SetMode:
+    return m.SetMode(pm.target_system, pm.base_mode, pm.custom_mode)
+
+
+def _enc_rc_override(c: m.RcOverride) -> Values:
+    # UINT16_MAX is "ignore this channel" for all 18 (the spec's), so a short tuple is padded with it
+    chans = [_int(x, U16) for x in c.channels[:18]] + [U16[1]] * (18 - len(c.channels))
+    return (_int(c.target_system, U8), _int(c.target_component, U8), *chans)
+
+
+def _dec_rc_override(pm: Any) -> m.RcOverride:
+    return m.RcOverride(tuple(getattr(pm, f"chan{i}_raw") for i in range(1, 19)),
+                        pm.target_system, pm.target_component)
+
+
+def _param_id(name: str) -> bytes:
+    return name.encode()[:16]
+
+
+def _text(value: Any) -> str:
+    text = value if isinstance(value, str) else value.decode(errors="replace")
+    return text.rstrip("\x00")
+
+
+def _enc_param_value(p: m.ParamValue) -> Values:
+    return (_param_id(p.name), p.value, _int(p.type, U8), _int(p.count, U16), _int(p.index, U16))
+
+
+def _dec_param_value(pm: Any) -> m.ParamValue:
+    return m.ParamValue(_text(pm.param_id), pm.param_value, pm.param_type, pm.param_count, pm.param_index)
+
+
+def _enc_param_set(p: m.ParamSet) -> Values:
+    return (_int(p.target_system, U8), _int(p.target_component, U8), _param_id(p.name), p.value,
+            _int(p.type, U8))
+
+
+def _dec_param_set(pm: Any) -> m.ParamSet:
+    return m.ParamSet(_text(pm.param_id), pm.param_value, pm.param_type, pm.target_system,
+                      pm.target_component)
+
+
+def _enc_param_read(p: m.ParamRequestRead) -> Values:
+    return (_int(p.target_system, U8), _int(p.target_component, U8), _param_id(p.name), _int(p.index, I16))
+
+
+def _dec_param_read(pm: Any) -> m.ParamRequestRead:
+    return m.ParamRequestRead(_text(pm.param_id), pm.param_index, pm.target_system, pm.target_component)
+
+
+def _enc_param_list(p: m.ParamRequestList) -> Values:
+    return (_int(p.target_system, U8), _int(p.target_component, U8))
+
+
+def _dec_param_list(pm: Any) -> m.ParamRequestList:
+    return m.ParamRequestList(pm.target_system, pm.target_component)
+
+
+def _enc_version(v: m.AutopilotVersion) -> Values:
+    return (_int(v.capabilities, U64), _int(v.flight_sw_version, U32), 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
+            _int(v.vendor_id, U16), _int(v.product_id, U16), _int(v.uid, U64), [0] * 18)
+
+
+def _dec_version(pm: Any) -> m.AutopilotVersion:
+    return m.AutopilotVersion(pm.capabilities, pm.flight_sw_version, pm.uid, pm.vendor_id, pm.product_id)
+
+
+def _enc_home(h: m.HomePosition) -> Values:
+    return (_int(h.lat_deg * 1e7, I32), _int(h.lon_deg * 1e7, I32), _int(h.alt_m * 1e3, I32),
+            h.x, h.y, h.z, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, _us(h.time_s))
+
+
+def _dec_home(pm: Any) -> m.HomePosition:
+    return m.HomePosition(pm.time_usec * 1e-6, pm.latitude * 1e-7, pm.longitude * 1e-7, pm.altitude * 1e-3,
+                          pm.x, pm.y, pm.z)
+
+
+def _dop(x: float) -> int:
+    return _int(x * 100, (0, 0xFFFE)) if math.isfinite(x) else U16[1]  # UINT16_MAX: unknown
+
+
+def _enc_gps(g: m.GpsRaw) -> Values:
+    cog = round(math.degrees(g.course % (2 * math.pi)) * 100) % 36000 if math.isfinite(g.course) else U16[1]
+    return (_us(g.time_s), _int(g.fix_type, U8), _int(g.lat_deg * 1e7, I32), _int(g.lon_deg * 1e7, I32),
+            _int(g.alt_m * 1e3, I32), _dop(g.eph), _dop(g.epv), _int(g.ground_speed * 100, (0, 0xFFFE)),
+            cog, _int(g.satellites, U8), 0, 0, 0, 0, 0, 0)
+
+
+def _dec_gps(pm: Any) -> m.GpsRaw:
+    return m.GpsRaw(pm.time_usec * 1e-6, pm.fix_type, pm.lat * 1e-7, pm.lon * 1e-7, pm.alt * 1e-3,
+                    pm.vel / 100, math.radians(pm.cog / 100), pm.satellites_visible, pm.eph / 100,
+                    pm.epv / 100)
+
+
 # Each message this system speaks, once: its type, pymavlink's class (the wire layout, whose
 # msgname the parser reports), its field values and its decoder. link.lean packs and parses
 # the classes it has a layout for; pymavlink the rest.
@@ -388,6 +498,16 @@ _MESSAGES: tuple[tuple[type, type[Any], Callable[[Any], Values], Callable[[Any],
     (m.SysStatus, mavlink2.MAVLink_sys_status_message, _enc_sys_status, _dec_sys_status),
     (m.ServoOutputRaw, mavlink2.MAVLink_servo_output_raw_message, _enc_servo, _dec_servo),
     (m.ActuatorOutputs, mavlink2.MAVLink_actuator_output_status_message, _enc_outputs, _dec_outputs),
+    (m.CommandInt, mavlink2.MAVLink_command_int_message, _enc_command_int, _dec_command_int),
+    (m.SetMode, mavlink2.MAVLink_set_mode_message, _enc_set_mode, _dec_set_mode),
+    (m.RcOverride, mavlink2.MAVLink_rc_channels_override_message, _enc_rc_override, _dec_rc_override),
+    (m.ParamValue, mavlink2.MAVLink_param_value_message, _enc_param_value, _dec_param_value),
+    (m.ParamSet, mavlink2.MAVLink_param_set_message, _enc_param_set, _dec_param_set),
+    (m.ParamRequestRead, mavlink2.MAVLink_param_request_read_message, _enc_param_read, _dec_param_read),
+    (m.ParamRequestList, mavlink2.MAVLink_param_request_list_message, _enc_param_list, _dec_param_list),
+    (m.AutopilotVersion, mavlink2.MAVLink_autopilot_version_message, _enc_version, _dec_version),
+    (m.HomePosition, mavlink2.MAVLink_home_position_message, _enc_home, _dec_home),
+    (m.GpsRaw, mavlink2.MAVLink_gps_raw_int_message, _enc_gps, _dec_gps),
 )
 _ENCODERS: dict[type, tuple[type[Any], Callable[[Any], Values]]] = {t: (c, e) for t, c, e, _ in _MESSAGES}
 _DECODERS: dict[str, Callable[[Any], Any]] = {c.msgname: d for _, c, _, d in _MESSAGES}

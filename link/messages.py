@@ -11,19 +11,35 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 # MAVLink enum values used here (common.xml), named so the rest of the code reads plainly.
+MAV_TYPE_GCS = 6
 MAV_TYPE_SUBMARINE = 12
 MAV_TYPE_ONBOARD_CONTROLLER = 18
 MAV_AUTOPILOT_GENERIC = 0
+MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_AUTOPILOT_INVALID = 8
+MAV_AUTOPILOT_PX4 = 12
 MAV_MODE_FLAG_SAFETY_ARMED = 128
+MAV_MODE_FLAG_MANUAL_INPUT_ENABLED = 64
+MAV_MODE_FLAG_STABILIZE_ENABLED = 16
+MAV_MODE_FLAG_GUIDED_ENABLED = 8
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 MAV_STATE_STANDBY = 3
 MAV_STATE_ACTIVE = 4
 MAV_STATE_CRITICAL = 5
+MAV_CMD_DO_SET_MODE = 176
+MAV_CMD_DO_SET_SERVO = 183
+MAV_CMD_DO_SET_ACTUATOR = 187
 MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_CMD_GET_HOME_POSITION = 410
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_CMD_REQUEST_MESSAGE = 512
+MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES = 520
 MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_TEMPORARILY_REJECTED = 1
 MAV_RESULT_DENIED = 2
 MAV_RESULT_UNSUPPORTED = 3
+MAV_RESULT_FAILED = 4
+MAV_PARAM_TYPE_UINT8, MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32 = 1, 6, 9
 MAV_SEVERITY_CRITICAL = 2
 MAV_SEVERITY_WARNING = 4
 MAV_SEVERITY_NOTICE = 5
@@ -103,12 +119,15 @@ class GlobalPosition:
 
 @dataclass(frozen=True, slots=True)
 class SysStatus:
+    """Battery fields are the spec's "unknown" (voltage UINT16_MAX, current and remaining -1)."""
+
     load_percent: float = 0.0
     voltage_v: float = math.nan
     errors_comm: int = 0
     drop_rate_comm_percent: float = 0.0
     errors_count: tuple[int, int, int, int] = (0, 0, 0, 0)  # autopilot-specific; the vehicle's use:
     # (signing rejections, commands refused for authority, bad values refused, failsafes)
+    sensors: tuple[int, int, int] = (0, 0, 0)  # onboard_control_sensors present, enabled, health
 
 
 @dataclass(frozen=True, slots=True)
@@ -146,6 +165,111 @@ class CommandLong:
 
 
 @dataclass(frozen=True, slots=True)
+class CommandInt:
+    """COMMAND_INT: params 1-4 as COMMAND_LONG's, x and y (int32, e.g. degE7) and z (float)."""
+
+    command: int
+    params: tuple[float, float, float, float]
+    x: int = 0
+    y: int = 0
+    z: float = 0.0
+    target_system: int = 1
+    target_component: int = 1
+    frame: int = 0
+
+    def as_long(self) -> CommandLong:
+        """The same command with COMMAND_LONG's seven params (x, y as floats, as the spec maps them)."""
+        return CommandLong(self.command, (*self.params, float(self.x), float(self.y), self.z),
+                           self.target_system, self.target_component)
+
+
+@dataclass(frozen=True, slots=True)
+class SetMode:
+    """SET_MODE (deprecated for MAV_CMD_DO_SET_MODE, still sent by ground stations)."""
+
+    target_system: int
+    base_mode: int
+    custom_mode: int
+
+
+@dataclass(frozen=True, slots=True)
+class RcOverride:
+    """RC_CHANNELS_OVERRIDE: 18 channels, PWM us; 0 (or, for 9-18, UINT16_MAX) leaves one alone."""
+
+    channels: tuple[int, ...]
+    target_system: int = 1
+    target_component: int = 1
+
+
+@dataclass(frozen=True, slots=True)
+class ParamValue:
+    name: str
+    value: float
+    type: int
+    count: int
+    index: int
+
+
+@dataclass(frozen=True, slots=True)
+class ParamSet:
+    name: str
+    value: float
+    type: int
+    target_system: int = 1
+    target_component: int = 1
+
+
+@dataclass(frozen=True, slots=True)
+class ParamRequestRead:
+    name: str
+    index: int  # -1: by name
+    target_system: int = 1
+    target_component: int = 1
+
+
+@dataclass(frozen=True, slots=True)
+class ParamRequestList:
+    target_system: int = 1
+    target_component: int = 1
+
+
+@dataclass(frozen=True, slots=True)
+class AutopilotVersion:
+    capabilities: int
+    flight_sw_version: int
+    uid: int
+    vendor_id: int = 0
+    product_id: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class HomePosition:
+    time_s: float
+    lat_deg: float
+    lon_deg: float
+    alt_m: float  # MSL
+    x: float  # m, local NED
+    y: float
+    z: float
+
+
+@dataclass(frozen=True, slots=True)
+class GpsRaw:
+    """GPS_RAW_INT. eph, epv: dimensionless HDOP/VDOP (UINT16_MAX on the wire if unknown)."""
+
+    time_s: float
+    fix_type: int  # 3: 3D fix
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+    ground_speed: float  # m/s
+    course: float  # rad, [0, 2 pi)
+    satellites: int
+    eph: float = 1.0
+    epv: float = 1.0
+
+
+@dataclass(frozen=True, slots=True)
 class CommandAck:
     command: int
     result: int
@@ -161,7 +285,9 @@ class StatusText:
 
 Message = (
     Heartbeat | Odometry | Attitude | LocalPositionNed | GlobalPosition | SysStatus | ServoOutputRaw
-    | ActuatorOutputs | ActuatorTarget | CommandLong | CommandAck | StatusText
+    | ActuatorOutputs | ActuatorTarget | CommandLong | CommandAck | StatusText | CommandInt | SetMode
+    | RcOverride | ParamValue | ParamSet | ParamRequestRead | ParamRequestList | AutopilotVersion
+    | HomePosition | GpsRaw
 )
 
 
@@ -210,3 +336,8 @@ def from_normalized(control: float, full_scale: float) -> float | None:
 def to_pwm(control: float) -> int:
     """Normalized control to servo PWM, 1500 +/- 400 us, as SERVO_OUTPUT_RAW reports it."""
     return round(1500 + 400 * max(-1.0, min(1.0, control)))
+
+
+def from_pwm(pwm_us: float) -> float:
+    """Servo PWM (us) to a normalized control, the inverse of to_pwm (not clipped)."""
+    return (pwm_us - 1500) / 400

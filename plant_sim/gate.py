@@ -1,7 +1,9 @@
 """Who may command the vehicle, and the record of everything refused.
 
-Authority: only the configured controller (system and component id) is obeyed, and only
-for messages addressed to this vehicle (or broadcast). Every refusal is counted by kind,
+Authority: only messages addressed to this vehicle (or broadcast) are obeyed; rudder commands
+only from the configured controller (system and component id), or, for an RC override, the
+ground station's system id (ArduPilot's SYSID_MYGCS); arming and mode changes from either.
+Every refusal is counted by kind,
 said in STATUSTEXT (at most once per `report_interval` wall s per kind, with the running
 count), carried in SYS_STATUS (errors_comm: frames that are not MAVLink; errors_count1:
 signing rejections; 2: commands from others; 3: values refused; 4: failsafes) and written
@@ -23,6 +25,10 @@ REFUSALS: dict[str, tuple[int | None, str]] = {
     "bad_signature": (1, "wrongly signed"),
     "replay": (1, "replayed"),
     "not_controller": (2, "not from controller"),
+    "not_gcs": (2, "override not from GCS"),
+    "wrong_mode": (None, "rudder outside offboard mode"),
+    "bad_mode": (3, "unknown mode"),
+    "bad_command": (3, "bad command params"),
     "bad_arm_params": (3, "bad arm params"),
     "nonfinite_controls": (3, "non-finite rudder"),
     "unsupported_group": (3, "other control group"),
@@ -30,6 +36,7 @@ REFUSALS: dict[str, tuple[int | None, str]] = {
     # state it has published (no controller answers a state not yet sent): forged
     "out_of_window": (3, "stamp out of window"),  # short: the STATUSTEXT holds 50 characters
     "unsupported_command": (None, "unsupported command"),
+    "unsupported_message": (None, "message this flavor ignores"),
     "not_addressed": (None, "not addressed to us"),
     "disarmed": (None, "rudder while disarmed"),
     "stale": (None, "stale rudder"),
@@ -48,8 +55,11 @@ Say = Callable[[int, str], None]
 
 
 class Gate:
-    def __init__(self, link: Endpoint, controller: tuple[int, int], say: Say, report_interval: float) -> None:
+    def __init__(self, link: Endpoint, controller: tuple[int, int], say: Say, report_interval: float,
+                 gcs_system: int = 255, links: list[Endpoint] | None = None) -> None:
         self.link, self.controller, self.say, self.report_interval = link, controller, say, report_interval
+        self.gcs_system = gcs_system
+        self.links = links or [link]
         self.refused: Counter[str] = Counter()
         self._reported: dict[str, int] = {}
         self._next_report: dict[str, float] = {}
@@ -59,11 +69,21 @@ class Gate:
     def from_controller(self, rx: m.Received) -> bool:
         return rx.system == self.controller[0] and rx.component == self.controller[1]
 
-    def judge(self, rx: m.Received, now: float) -> str | None:
-        """None if a command (target or COMMAND_LONG) may be obeyed; else the refusal's kind."""
+    def from_gcs(self, rx: m.Received) -> bool:
+        return rx.system == self.gcs_system
+
+    def addressed(self, rx: m.Received, component: bool = True) -> bool:
+        """Whether a message is for this vehicle (its ids or broadcast); counted if not."""
         msg = rx.msg
-        if not (msg.target_system in self._system_ids and msg.target_component in self._component_ids):
-            self.refused["not_addressed"] += 1
+        ours = msg.target_system in self._system_ids
+        if ours and (not component or msg.target_component in self._component_ids):
+            return True
+        self.refused["not_addressed"] += 1
+        return False
+
+    def judge(self, rx: m.Received, now: float) -> str | None:
+        """None if a rudder command may be obeyed (addressed, from the controller); else the refusal."""
+        if not self.addressed(rx):
             return "not_addressed"
         if not self.from_controller(rx):
             self.refuse("not_controller", now, rx)
@@ -89,10 +109,9 @@ class Gate:
 
     def collect_link_refusals(self, now: float) -> None:
         """Refusals counted below the vehicle (codec, endpoint) join the gate's counters."""
-        s = self.link.codec.stats
         for kind in _CODEC_COUNTERS:
-            self.refused[kind] = getattr(s, kind)
-        self.refused["oversize"] = self.link.oversize
+            self.refused[kind] = sum(getattr(link.codec.stats, kind) for link in self.links)
+        self.refused["oversize"] = sum(getattr(link, "oversize", 0) for link in self.links)
         for kind in _REPORTED_FROM_LINK:
             if self.refused[kind] > self._reported.get(kind, 0) and now >= self._next_report.get(kind, 0.0):
                 self._say(kind, now)

@@ -72,70 +72,162 @@ class Trace:
         np.savez(path, **{name: data[:, i] for i, name in enumerate(self.FIELDS)})
 
 
+# Message ids (common.xml) of what the vehicle streams, by the name SET_MESSAGE_INTERVAL and
+# REQUEST_MESSAGE use on the wire.
+ODOMETRY, ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT = 331, 30, 32, 33
+SERVO_OUTPUT_RAW, ACTUATOR_OUTPUT_STATUS, GPS_RAW_INT, HOME_POSITION = 36, 375, 24, 242
+HEARTBEAT, SYS_STATUS, AUTOPILOT_VERSION = 0, 1, 148
+SECONDARY = (ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, SERVO_OUTPUT_RAW, ACTUATOR_OUTPUT_STATUS)
+GCS_RATES_HZ = {ATTITUDE: 10.0, LOCAL_POSITION_NED: 10.0, GLOBAL_POSITION_INT: 5.0, SERVO_OUTPUT_RAW: 5.0,
+                GPS_RAW_INT: 1.0, HOME_POSITION: 0.5}  # a ground station's link (model-time Hz)
+
+
+class Out:
+    """One link's share of the telemetry: message id -> every how many steps (model time), and
+    its own 1 Hz wall-time messages."""
+
+    def __init__(self, link: Endpoint, every: dict[int, int]) -> None:
+        self.link = link
+        self.default = dict(every)
+        self.every = dict(every)
+        self.heartbeat = Periodic(1.0)  # wall s
+        self.sys_status = Periodic(1.0)  # wall s
+
+
 class Publisher:
-    """Telemetry out: per step (ODOMETRY, or ATTITUDE + LOCAL_POSITION_NED as ArduPilot), the
-    secondary messages at `telemetry_rate` of model time, and the 1 Hz messages of wall time."""
+    """Telemetry out, to every link at its own rates: per step (ODOMETRY, or ATTITUDE +
+    LOCAL_POSITION_NED as ArduPilot), the secondary messages at `telemetry_rate` of model time,
+    and the 1 Hz messages of wall time. The first link is the controller's."""
 
     def __init__(self, link: Endpoint, *, telemetry: TelemetryKind | str, depth: float,
                  datum: tuple[float, float, float], secondary_every: int, full_scale: float,
                  boot_s: float = 0.0) -> None:
         self.link, self.telemetry, self.depth, self.datum = link, TelemetryKind(telemetry), depth, datum
         self.secondary_every, self.full_scale, self.boot_s = secondary_every, full_scale, boot_s
-        self.heartbeat = Periodic(1.0)  # wall s
-        self.sys_status = Periodic(1.0)  # wall s
         self.trace = Trace()
+        self.builders: dict[int, Callable[[PlantState], m.Message]] = {
+            ODOMETRY: lambda s: odometry_of(s, self.depth, self.boot_s), ATTITUDE: self._attitude,
+            LOCAL_POSITION_NED: self._local, GLOBAL_POSITION_INT: self._global, SERVO_OUTPUT_RAW: self._servo,
+            ACTUATOR_OUTPUT_STATUS: self._outputs, GPS_RAW_INT: self._gps, HOME_POSITION: self._home}
+        self.outs: list[Out] = []
+        self._due: list[tuple[Endpoint, list[tuple[int, Callable[[PlantState], m.Message]]]]] = []
+        self.add_link(link, self.controller_rates(secondary_every))
+
+    def controller_rates(self, every: int) -> dict[int, int]:
+        """The controller's link: the state every step, the rest every `every` steps, GPS and home
+        at about 1 Hz of model time."""
+        ardupilot = self.telemetry is TelemetryKind.ARDUPILOT
+        per_step = (ATTITUDE, LOCAL_POSITION_NED) if ardupilot else (ODOMETRY,)
+        rates = {msg: 1 for msg in per_step}
+        for msg in SECONDARY:
+            rates.setdefault(msg, every)
+        return rates
+
+    def add_link(self, link: Endpoint, every: dict[int, int]) -> Out:
+        out = Out(link, every)
+        self.outs.append(out)
+        self._schedule()
+        return out
+
+    def _schedule(self) -> None:
+        """The per-step work, precomputed: per link, (every, builder), the state first."""
+        self._due = [(out.link, sorted(((n, self.builders[msg]) for msg, n in out.every.items() if n > 0),
+                                       key=lambda e: e[1] is not self.builders[ODOMETRY]))
+                     for out in self.outs]
+
+    def set_every(self, out: Out, msg_id: int, every: int | None) -> None:
+        """SET_MESSAGE_INTERVAL's effect: every `every` steps, 0 off, None the link's default."""
+        if every is None:
+            if msg_id in out.default:
+                out.every[msg_id] = out.default[msg_id]
+            else:
+                out.every.pop(msg_id, None)
+        else:
+            out.every[msg_id] = every
+        self._schedule()
 
     def stamp_us(self, model_t: float) -> int:
         """The wire stamp (time_usec) of the state at model time `model_t`."""
         return round((self.boot_s + model_t) * 1e6)
 
     def say(self, severity: int, text: str) -> None:
+        """STATUSTEXT, to every link: a ground station and the controller both hear it."""
         log.info(text)
-        self.link.send(m.StatusText(severity, text[:TEXT_MAX]))
+        for out in self.outs:
+            out.link.send(m.StatusText(severity, text[:TEXT_MAX]))
 
-    def ack(self, command: int, result: int, rx: m.Received) -> None:
-        self.link.send(m.CommandAck(command, result, rx.system, rx.component))
+    def ack(self, command: int, result: int, rx: m.Received, link: Endpoint | None = None) -> None:
+        (link or self.link).send(m.CommandAck(command, result, rx.system, rx.component))
 
     def odometry(self, s: PlantState) -> None:
         self.link.send(odometry_of(s, self.depth, self.boot_s))
 
     def step(self, s: PlantState, k: int) -> None:
-        """The state after step k."""
-        if self.telemetry is TelemetryKind.ODOMETRY:
-            self.odometry(s)  # first: the controller is waiting for it
+        """The state after step k, to each link whose turn it is."""
+        for link, due in self._due:
+            for every, build in due:
+                if k % every == 0:
+                    link.send(build(s))
         self.trace.add(s)
-        if self.telemetry is TelemetryKind.ARDUPILOT or k % self.secondary_every == 0:
-            self._secondary(s, k)
 
-    def _secondary(self, s: PlantState, k: int) -> None:
-        t = self.boot_s + s.t
+    def build(self, msg_id: int, s: PlantState) -> m.Message | None:
+        b = self.builders.get(msg_id)
+        return b(s) if b is not None else None
+
+    def _velocity_ne(self, s: PlantState) -> tuple[float, float]:
         c, sn = math.cos(s.psi), math.sin(s.psi)
-        vn, ve = s.u_g * c - s.v_g * sn, s.u_g * sn + s.v_g * c
-        self.link.send(m.Attitude(t, 0.0, 0.0, wrap_pi(s.psi), 0.0, 0.0, s.r))  # -pi..pi, the spec's range
-        self.link.send(m.LocalPositionNed(t, s.x_n, s.y_e, self.depth, vn, ve, 0.0))
-        if self.telemetry is TelemetryKind.ARDUPILOT and k % self.secondary_every:
-            return
-        lat0, lon0, alt0 = self.datum
-        lat = lat0 + math.degrees(s.x_n / EARTH_RADIUS)
-        lon = lon0 + math.degrees(s.y_e / (EARTH_RADIUS * math.cos(math.radians(lat))))
-        self.link.send(m.GlobalPosition(t, lat, lon, alt0 - self.depth, -self.depth, vn, ve, 0.0, s.psi))
-        controls = (m.to_normalized(s.alpha_s, self.full_scale), m.to_normalized(s.alpha_b, self.full_scale))
-        self.link.send(m.ServoOutputRaw(t, tuple(m.to_pwm(x) for x in controls)))
-        self.link.send(m.ActuatorOutputs(t, controls))
+        return s.u_g * c - s.v_g * sn, s.u_g * sn + s.v_g * c
 
-    def housekeeping(self, now: float, *, armed: bool, failsafe: bool,
-                     figures: Callable[[], tuple[int, tuple[int, int, int, int], float]]) -> bool:
-        """The 1 Hz messages (wall time `now`); True when a heartbeat went out. `figures` gives
-        SYS_STATUS's (errors_comm, errors_count, drop %), asked only when one is due: this runs
-        at every poll."""
-        beat = self.heartbeat.due(now)
-        if beat:
-            base = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (m.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
-            status = m.MAV_STATE_CRITICAL if failsafe else (
-                m.MAV_STATE_ACTIVE if armed else m.MAV_STATE_STANDBY)
-            self.link.send(m.Heartbeat(m.MAV_TYPE_SUBMARINE, m.MAV_AUTOPILOT_GENERIC, base, 0, status))
-        if self.sys_status.due(now):
-            comm, errors, drop_percent = figures()
-            self.link.send(m.SysStatus(errors_comm=comm, drop_rate_comm_percent=drop_percent,
-                                       errors_count=errors))
+    def _attitude(self, s: PlantState) -> m.Attitude:
+        return m.Attitude(self.boot_s + s.t, 0.0, 0.0, wrap_pi(s.psi), 0.0, 0.0, s.r)  # -pi..pi, the spec's
+
+    def _local(self, s: PlantState) -> m.LocalPositionNed:
+        vn, ve = self._velocity_ne(s)
+        return m.LocalPositionNed(self.boot_s + s.t, s.x_n, s.y_e, self.depth, vn, ve, 0.0)
+
+    def _lat_lon(self, s: PlantState) -> tuple[float, float]:
+        lat0, lon0, _ = self.datum
+        lat = lat0 + math.degrees(s.x_n / EARTH_RADIUS)
+        return lat, lon0 + math.degrees(s.y_e / (EARTH_RADIUS * math.cos(math.radians(lat))))
+
+    def _global(self, s: PlantState) -> m.GlobalPosition:
+        vn, ve = self._velocity_ne(s)
+        lat, lon = self._lat_lon(s)
+        alt0 = self.datum[2]
+        t = self.boot_s + s.t
+        return m.GlobalPosition(t, lat, lon, alt0 - self.depth, -self.depth, vn, ve, 0.0, s.psi)
+
+    def _controls(self, s: PlantState) -> tuple[float, float]:
+        return (m.to_normalized(s.alpha_s, self.full_scale), m.to_normalized(s.alpha_b, self.full_scale))
+
+    def _servo(self, s: PlantState) -> m.ServoOutputRaw:
+        return m.ServoOutputRaw(self.boot_s + s.t, tuple(m.to_pwm(x) for x in self._controls(s)))
+
+    def _outputs(self, s: PlantState) -> m.ActuatorOutputs:
+        return m.ActuatorOutputs(self.boot_s + s.t, self._controls(s))
+
+    def _gps(self, s: PlantState) -> m.GpsRaw:
+        """An emulated 3D fix at the true position (the plant's truth; a real AUV has none
+        submerged), so that ground stations see a global position."""
+        lat, lon = self._lat_lon(s)
+        vn, ve = self._velocity_ne(s)
+        return m.GpsRaw(self.boot_s + s.t, 3, lat, lon, self.datum[2] - self.depth, math.hypot(vn, ve),
+                        math.atan2(ve, vn), 12)
+
+    def _home(self, s: PlantState) -> m.HomePosition:
+        """Home: the local origin (the datum), at the depth held."""
+        lat0, lon0, alt0 = self.datum
+        return m.HomePosition(self.boot_s + s.t, lat0, lon0, alt0 - self.depth, 0.0, 0.0, self.depth)
+
+    def housekeeping(self, now: float, *, heartbeat: m.Heartbeat,
+                     status: Callable[[], m.SysStatus]) -> bool:
+        """The 1 Hz messages (wall time `now`) of each link; True when the controller's link sent
+        a heartbeat. `status` gives SYS_STATUS, asked only when one is due: this runs at every poll."""
+        beat = False
+        for i, out in enumerate(self.outs):
+            if out.heartbeat.due(now):
+                out.link.send(heartbeat)
+                beat |= i == 0
+            if out.sys_status.due(now):
+                out.link.send(status())
         return beat

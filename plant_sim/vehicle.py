@@ -25,6 +25,7 @@ deadline is read from the injected clock (link.clock), so tests drive it exactly
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import logging
 import math
@@ -40,11 +41,15 @@ from link.endpoint import Endpoint
 from link.files import write_json
 from link.options import opt
 from link.process import PeerLostError
-from link.watch import LinkEvent, LinkWatch, Periodic
+from link.watch import LinkWatch, Periodic
+from plant_sim.failsafe import Guard, Trip
+from plant_sim.flavor import FLAVORS, PX4_MAIN_MODE_SHIFT, Action, ActuatorPath, Flavor, Watch
 from plant_sim.gate import REFUSALS, Gate
+from plant_sim.parameters import Param, ParamServer
 from plant_sim.params import ParameterError
 from plant_sim.plant import Plant
-from plant_sim.publisher import Publisher, TelemetryKind, Trace, odometry_of
+from plant_sim.publisher import GCS_RATES_HZ, Publisher, TelemetryKind, Trace, odometry_of
+from plant_sim.station import Station
 from plant_sim.timing import StepTiming
 
 __all__ = ["REFUSALS", "Mode", "PlantDivergedError", "TelemetryKind", "Trace", "Vehicle", "VehicleConfig",
@@ -57,6 +62,15 @@ LINGER_S = 2.0  # wall s after the last step for the controller to disarm
 # The window's edges are widened by this much: a controller on ArduPilot telemetry echoes the
 # state's time_boot_ms (ms, rounded), which may lie up to 0.5 ms after the state's time_usec.
 STAMP_SLACK_US = 1000
+RC_OVERRIDE_TIME_S = 3.0  # ArduPilot's RC_OVERRIDE_TIME default (RC_Channels_VarInfo.h)
+PWM_MIN, PWM_MAX = 800, 2200  # us: what a servo command may ask (ArduPilot's SERVOn_MIN/MAX range)
+# SYS_STATUS sensor bits (MAV_SYS_STATUS_SENSOR_*): what the simulation emulates from its truth
+# (gyro, accelerometer, compass, depth, a global fix, the rudders' outputs), present, enabled
+# and healthy; PREARM_CHECK in health: nothing stops arming (MAVSDK's is_armable reads it).
+SENSORS = 1 | 2 | 4 | 8 | 32 | 32768
+MOTOR_OUTPUTS = 32768
+PREARM_CHECK = 0x10000000
+_PARAM_MESSAGES = (m.ParamRequestList, m.ParamRequestRead, m.ParamSet)
 
 
 class PlantDivergedError(PeerLostError):
@@ -77,7 +91,12 @@ class VehicleConfig:
     lockstep_timeout: float = opt(5.0, "lockstep: silence before the controller is given up", "wall s")
     lockstep_resend: float = opt(0.25, "lockstep: silence before the state is sent again", "wall s")
     wait_timeout: float = opt(60.0, "wait for a controller to arm the vehicle", "wall s")
-    failsafe_timeout: float = opt(0.5, "controller silence before neutral rudders", "wall s")
+    flavor: str = opt("generic", "the autopilot the vehicle presents itself as: generic, px4, ardupilot "
+                                 "(plant_sim.flavor)")
+    failsafe_timeout: float | None = opt(None, "silence before the flavor's failsafe (generic: controller "
+                                               "0.5; px4: setpoints 1; ardupilot: GCS 5)", "wall s")
+    gcs_timeout: float | None = opt(None, "px4: ground-station silence before its warning (10)", "wall s")
+    gcs_system: int = opt(255, "system id of the ground station (arms, sets modes; ArduPilot's SYSID_MYGCS)")
     telemetry: TelemetryKind = opt(TelemetryKind.ODOMETRY, "the telemetry messages sent every step")
     telemetry_rate: float = opt(50.0, "rate of the secondary messages", "Hz of model time")
     datum_lat: float = opt(47.0, "latitude of the local origin", "deg")
@@ -98,10 +117,14 @@ class VehicleConfig:
                                  f"got {self.controller_system}/{self.controller_component}")
         object.__setattr__(self, "mode", Mode(self.mode))  # a name from code, checked like a flag
         object.__setattr__(self, "telemetry", TelemetryKind(self.telemetry))
+        if self.flavor not in FLAVORS:
+            raise ParameterError(f"unknown flavor {self.flavor!r}; choose from {', '.join(FLAVORS)}")
+        if not 1 <= self.gcs_system <= 255:
+            raise ParameterError(f"gcs system id must be 1-255, got {self.gcs_system}")
         for name in ("speed", "lockstep_timeout", "lockstep_resend", "wait_timeout", "failsafe_timeout",
-                     "telemetry_rate", "report_interval"):
+                     "gcs_timeout", "telemetry_rate", "report_interval"):
             value = getattr(self, name)
-            if not math.isfinite(value) or value <= 0:
+            if value is not None and (not math.isfinite(value) or value <= 0):
                 raise ParameterError(f"{name} must be a positive finite number, got {value}")
         if self.duration is not None and not (math.isfinite(self.duration) and self.duration > 0):
             raise ParameterError(f"duration must be positive, got {self.duration}")
@@ -112,6 +135,18 @@ class VehicleConfig:
         if self.mode is Mode.LOCKSTEP and self.telemetry is TelemetryKind.ARDUPILOT:
             raise ParameterError("lockstep needs ODOMETRY (its time_usec stamps each step); "
                                  "use --telemetry ardupilot with --mode realtime")
+        if self.mode is Mode.LOCKSTEP and self.flavor != "generic":
+            raise ParameterError(f"lockstep needs a stamped rudder command (SET_ACTUATOR_CONTROL_TARGET), "
+                                 f"which --flavor {self.flavor} does not take; use --mode realtime")
+
+    @property
+    def the_flavor(self) -> Flavor:
+        return FLAVORS[self.flavor]
+
+    @property
+    def the_telemetry(self) -> TelemetryKind:
+        """What goes out every step: the flavor's, or for generic the --telemetry chosen."""
+        return self.telemetry if self.flavor == "generic" else self.the_flavor.telemetry
 
 
 def stamp_us(k: int, dt: float) -> int:
@@ -132,24 +167,36 @@ def rudders_from_controls(controls: tuple[float, ...], full_scale: float) -> tup
 
 
 class Vehicle:
-    def __init__(self, cfg: VehicleConfig, plant: Plant, endpoint: Endpoint, clock: Clock = WALL) -> None:
+    def __init__(self, cfg: VehicleConfig, plant: Plant, endpoint: Endpoint, clock: Clock = WALL,
+                 gcs_links: tuple[Endpoint, ...] = ()) -> None:
         self.cfg, self.plant, self.link, self.clock = cfg, plant, endpoint, clock
+        self.links = [endpoint, *gcs_links]  # the first is the controller's (offboard) link
+        self.flavor = flavor = cfg.the_flavor
+        self.mode = flavor.offboard if flavor.name == "generic" else flavor.hold  # generic: as always
         self.full_scale = plant.params.rudders.full_scale
-        every = max(1, round(1.0 / (cfg.telemetry_rate * plant.params.dt)))  # steps between secondaries
-        self.publisher = Publisher(endpoint, telemetry=cfg.telemetry, depth=cfg.depth,
-                                   datum=(cfg.datum_lat, cfg.datum_lon, cfg.datum_alt), secondary_every=every,
+        self.publisher = Publisher(endpoint, telemetry=cfg.the_telemetry, depth=cfg.depth,
+                                   datum=(cfg.datum_lat, cfg.datum_lon, cfg.datum_alt),
+                                   secondary_every=self._every(cfg.telemetry_rate),
                                    full_scale=self.full_scale, boot_s=cfg.boot_time)
+        for link in gcs_links:
+            self.publisher.add_link(link, {msg: self._every(hz) for msg, hz in GCS_RATES_HZ.items()})
         self.gate = Gate(endpoint, (cfg.controller_system, cfg.controller_component), self.publisher.say,
-                         cfg.report_interval)
+                         cfg.report_interval, cfg.gcs_system, self.links)
         self.armed = False
         self.was_armed = False
         self.command = (0.0, 0.0)  # rad, the last applied (zero-order hold)
         self.command_stamp = -1  # realtime: time_usec of the last applied command
+        self.rc: tuple[tuple[float, float], float] | None = None  # RC override: rudders, wall time until
+        self.rc_timeout = RC_OVERRIDE_TIME_S
         self.awaited: int | None = None  # lockstep: the stamp whose command we wait for
         self.arrived: tuple[float, float] | None = None
-        self.watch = LinkWatch(cfg.failsafe_timeout, clock.now())
-        self.failsafe = False
-        self.failsafe_latencies: list[float] = []  # wall s from the controller's last word to neutral
+        now = clock.now()
+        fs = flavor.failsafe
+        self.guard = Guard(fs, cfg.failsafe_timeout or fs.timeout, now)
+        self.gcs_guard = None if flavor.gcs_failsafe is None else Guard(
+            flavor.gcs_failsafe, cfg.gcs_timeout or flavor.gcs_failsafe.timeout, now)
+        self.failsafe = False  # rudders neutral until the controller's link returns (generic)
+        self.failsafe_latencies: list[float] = []  # wall s from the watched traffic's last word to action
         self.accepted_commands = 0  # from the controller (ints, not a Counter: this is per step)
         self.accepted_targets = 0
         self.report = Periodic(0.2)  # wall s between collections of the link's refusal counters
@@ -160,6 +207,32 @@ class Vehicle:
         # published (set by _publish, read for every command)
         self.boot_us = self.publisher.stamp_us(0.0)
         self.newest_us = self.publisher.stamp_us(plant.t)
+        self.station = Station(flavor, self.publisher, endpoint.codec.system, plant.params.dt,
+                               lambda: self.plant.state(accelerations=False), self._sys_status)
+        self.params = ParamServer(vehicle_parameters(self), flavor.bytewise_params, self.publisher.say)
+        self._commands = {
+            m.MAV_CMD_COMPONENT_ARM_DISARM: self._on_arm, m.MAV_CMD_DO_SET_MODE: self._on_do_set_mode,
+            m.MAV_CMD_DO_SET_ACTUATOR: self._on_set_actuator, m.MAV_CMD_DO_SET_SERVO: self._on_set_servo}
+
+    def _every(self, hz: float) -> int:
+        """Steps between messages sent at `hz` of model time."""
+        return max(1, round(1.0 / (hz * self.plant.params.dt)))
+
+    @property
+    def telemetry_rate(self) -> float:
+        return 1.0 / (self.publisher.secondary_every * self.plant.params.dt)
+
+    def set_telemetry_rate(self, hz: float) -> None:
+        every = self._every(hz)
+        pub, out = self.publisher, self.publisher.outs[0]
+        for msg, n in pub.controller_rates(every).items():
+            if n != 1:
+                pub.set_every(out, msg, n)
+        pub.secondary_every = every
+
+    @property
+    def watch(self) -> LinkWatch:
+        return self.guard.watch
 
     @property
     def refused(self) -> Any:
@@ -174,43 +247,184 @@ class Vehicle:
         return {"commands": self.accepted_commands, "targets": self.accepted_targets}
 
     # --- what comes in -------------------------------------------------------------
-    def handle(self, rx: m.Received, now: float) -> None:
+    def handle(self, rx: m.Received, now: float, via: Endpoint | None = None) -> None:
+        """One message; `via`: the link it came on (replies go back on it), None the controller's."""
         msg = rx.msg
         kind = type(msg)  # not isinstance with a union: this runs for every command
-        if kind is m.Heartbeat:
-            if self.gate.from_controller(rx):
-                self.watch.feed(now)
-        elif kind is m.ActuatorTarget or kind is m.CommandLong:
-            refusal = self.gate.judge(rx, now)
-            if refusal == "not_controller" and kind is m.CommandLong:
-                self.publisher.ack(msg.command, m.MAV_RESULT_DENIED, rx)
-            if refusal is not None:
-                return
-            if kind is m.CommandLong:
-                obeyed = self._on_command(msg, rx, now)
-            else:
-                obeyed = self._on_target(msg, rx, now)
-            if obeyed:  # a refused command (stale, forged stamp, bad value) keeps no link alive
-                self.watch.feed(now)
+        if kind is m.ActuatorTarget:
+            if self.gate.judge(rx, now) is None and self._on_target(msg, rx, now):
+                self._fed(Watch.CONTROLLER, now)  # a refused command keeps no link alive
+                self._fed(Watch.SETPOINTS, now)
+        elif kind is m.Heartbeat:
+            self._on_heartbeat(msg, rx, now)
+        elif kind is m.CommandLong or kind is m.CommandInt:
+            self._on_command(msg if kind is m.CommandLong else msg.as_long(), rx, now, via or self.link)
+        elif kind is m.SetMode:
+            self._on_set_mode(msg, rx, now, via or self.link)
+        elif kind is m.RcOverride:
+            self._on_rc_override(msg, rx, now)
+        elif kind in _PARAM_MESSAGES and self.gate.addressed(rx):
+            self.params.handle(msg, (via or self.link).send)
 
-    def _on_command(self, cmd: m.CommandLong, rx: m.Received, now: float) -> bool:
-        if cmd.command != m.MAV_CMD_COMPONENT_ARM_DISARM:
+    def _fed(self, what: Watch, now: float) -> None:
+        self.guard.feed(what, now)
+        if self.gcs_guard is not None:
+            self.gcs_guard.feed(what, now)
+
+    def _on_heartbeat(self, msg: m.Heartbeat, rx: m.Received, now: float) -> None:
+        if self.gate.from_controller(rx):
+            self._fed(Watch.CONTROLLER, now)
+        # a ground station's heartbeat: ArduPilot goes by SYSID_MYGCS, PX4 by MAV_TYPE_GCS
+        if (self.gate.from_gcs(rx) if self.flavor.name != "px4" else msg.type == m.MAV_TYPE_GCS):
+            self._fed(Watch.GCS_HEARTBEAT, now)
+
+    def _on_command(self, cmd: m.CommandLong, rx: m.Received, now: float, via: Endpoint) -> None:
+        """COMMAND_LONG (or COMMAND_INT as one): UNSUPPORTED for what this vehicle does not do,
+        from anyone; DENIED only for a command it knows, refused for its sender or its values."""
+        if not self.gate.addressed(rx):
+            return
+        handler = self._commands.get(cmd.command)
+        if handler is not None:
+            result = handler(cmd, rx, now)
+        elif cmd.command in self.station.commands:
+            result = self.station.commands[cmd.command](cmd, via)
+        else:
             self.gate.refused["unsupported_command"] += 1
-            self.publisher.ack(cmd.command, m.MAV_RESULT_UNSUPPORTED, rx)
-            return False
+            result = m.MAV_RESULT_UNSUPPORTED
+        self.publisher.ack(cmd.command, result, rx, via)
+
+    def _may_arm(self, rx: m.Received, now: float) -> bool:
+        """Arming and modes: the controller or the ground station (as real autopilots allow)."""
+        if self.gate.from_controller(rx) or self.gate.from_gcs(rx):
+            return True
+        self.gate.refuse("not_controller", now, rx)
+        return False
+
+    def _on_arm(self, cmd: m.CommandLong, rx: m.Received, now: float) -> int:
+        if not self._may_arm(rx, now):
+            return m.MAV_RESULT_DENIED
         p1, p2 = cmd.params[0], cmd.params[1]
         if p1 not in (0.0, 1.0) or not (p2 in (0.0, FORCE_ARM_MAGIC) or math.isnan(p2)):
             self.gate.refuse("bad_arm_params", now, rx)
-            self.publisher.ack(cmd.command, m.MAV_RESULT_DENIED, rx)
-            return False
+            return m.MAV_RESULT_DENIED
         self.armed = p1 == 1.0
         self.was_armed |= self.armed
         if not self.armed:
-            self.command = (0.0, 0.0)
-        self.accepted_commands += 1
-        self.publisher.ack(cmd.command, m.MAV_RESULT_ACCEPTED, rx)
+            self.command, self.rc = (0.0, 0.0), None
+        if self.gate.from_controller(rx):
+            self.accepted_commands += 1
+            self._fed(Watch.CONTROLLER, now)
         self.publisher.say(m.MAV_SEVERITY_INFO, "armed" if self.armed else "disarmed")
-        return True
+        return m.MAV_RESULT_ACCEPTED
+
+    def _on_do_set_mode(self, cmd: m.CommandLong, rx: m.Received, now: float) -> int:
+        """DO_SET_MODE: param1 base mode (CUSTOM_MODE_ENABLED), param2 the custom mode; PX4:
+        param2 its main mode and param3 its sub mode (px4_custom_mode)."""
+        base, main, sub = cmd.params[0], cmd.params[1], cmd.params[2]
+        if not all(x == x and 0 <= x < 2**32 for x in (base, main)):
+            self.gate.refuse("bad_command", now, rx)
+            return m.MAV_RESULT_DENIED
+        custom = int(main)
+        if self.flavor.name == "px4":
+            sub = 0 if sub != sub else sub  # MAVSDK sends NaN for an unused param
+            custom = (int(main) << PX4_MAIN_MODE_SHIFT) | (int(sub) << (PX4_MAIN_MODE_SHIFT + 8))
+        return self._set_mode(int(base), custom, rx, now)
+
+    def _on_set_mode(self, msg: m.SetMode, rx: m.Received, now: float, via: Endpoint) -> None:
+        """SET_MODE (deprecated, still sent by ground stations): no COMMAND_ACK (ArduPilot stopped
+        sending one in 2020); the heartbeat tells the result."""
+        if self.gate.addressed(rx, component=False):
+            self._set_mode(msg.base_mode, msg.custom_mode, rx, now)
+
+    def _set_mode(self, base: int, custom: int, rx: m.Received, now: float) -> int:
+        if not self._may_arm(rx, now):
+            return m.MAV_RESULT_DENIED
+        name = self.flavor.mode_name(custom)
+        if not base & m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or name is None:
+            self.gate.refuse("bad_mode", now, rx)
+            return m.MAV_RESULT_DENIED
+        needs_setpoints = self.guard.spec.watch is Watch.SETPOINTS
+        if name == self.flavor.offboard and needs_setpoints and not self.guard.fresh(now):
+            # PX4 takes OFFBOARD only while setpoints stream (docs: offboard mode, "proof of life")
+            self.publisher.say(m.MAV_SEVERITY_WARNING, f"{name} refused: no setpoints yet")
+            return m.MAV_RESULT_TEMPORARILY_REJECTED
+        if name != self.mode:
+            self.mode = name
+            self.guard.tripped = False
+            self.publisher.say(m.MAV_SEVERITY_INFO, f"mode {name}")
+        return m.MAV_RESULT_ACCEPTED
+
+    def _on_set_actuator(self, cmd: m.CommandLong, rx: m.Received, now: float) -> int:
+        """PX4: MAV_CMD_DO_SET_ACTUATOR, params 1-6 in -1..1 for actuator set 1-6 (param7 = 0, the
+        only set PX4 handles); the rudders are actuators 1 (stern) and 2 (bow). A NaN releases
+        the rudder (PX4 stores it: its output goes to its disarmed value, neutral here)."""
+        if ActuatorPath.DO_SET_ACTUATOR not in self.flavor.paths:
+            self.gate.refused["unsupported_command"] += 1
+            return m.MAV_RESULT_UNSUPPORTED
+        if not self.gate.from_controller(rx):
+            self.gate.refuse("not_controller", now, rx)
+            return m.MAV_RESULT_DENIED
+        p = cmd.params
+        if p[6] != 0.0 or any(math.isinf(x) for x in p[:6]):
+            self.gate.refuse("bad_command", now, rx)
+            return m.MAV_RESULT_DENIED
+        self._fed(Watch.SETPOINTS, now)  # proof of life, in any mode
+        alpha = tuple(0.0 if math.isnan(c) else m.from_normalized(c, self.full_scale) for c in p[:2])
+        return self._apply_unstamped(alpha, (p[0], p[1]), now)  # type: ignore[arg-type]
+
+    def _on_set_servo(self, cmd: m.CommandLong, rx: m.Received, now: float) -> int:
+        """ArduPilot: MAV_CMD_DO_SET_SERVO, param1 the servo (1: stern rudder, 2: bow), param2 PWM;
+        a rudder is a servo with no function assigned, which DO_SET_SERVO drives (SRV_Channel)."""
+        if ActuatorPath.DO_SET_SERVO not in self.flavor.paths:
+            self.gate.refused["unsupported_command"] += 1
+            return m.MAV_RESULT_UNSUPPORTED
+        if not self.gate.from_controller(rx):
+            self.gate.refuse("not_controller", now, rx)
+            return m.MAV_RESULT_DENIED
+        servo, pwm = cmd.params[0], cmd.params[1]
+        if servo not in (1.0, 2.0) or not PWM_MIN <= pwm <= PWM_MAX:
+            self.gate.refuse("bad_command", now, rx)
+            return m.MAV_RESULT_DENIED
+        controls = [m.to_normalized(x, self.full_scale) for x in self.command]
+        controls[int(servo) - 1] = m.from_pwm(pwm)
+        alpha = tuple(m.from_normalized(c, self.full_scale) for c in controls)
+        return self._apply_unstamped(alpha, tuple(controls), now)  # type: ignore[arg-type]
+
+    def _on_rc_override(self, msg: m.RcOverride, rx: m.Received, now: float) -> None:
+        """ArduPilot: RC_CHANNELS_OVERRIDE only from the GCS system id (others dropped silently,
+        counted), as pilot input: it moves the rudders (channels 1 stern, 2 bow) in the hold
+        (manual) mode while armed, for RC_OVERRIDE_TIME. 65535 leaves a channel alone, 0 releases it."""
+        if ActuatorPath.RC_OVERRIDE not in self.flavor.paths or not self.gate.addressed(rx):
+            return
+        if not self.gate.from_gcs(rx):
+            self.gate.refuse("not_gcs", now, rx)
+            return
+        self._fed(Watch.GCS_HEARTBEAT, now)  # ArduPilot counts an override as GCS contact
+        held = self.rc[0] if self.rc is not None else (0.0, 0.0)
+        alpha = list(held)
+        for i, ch in enumerate(msg.channels[:2]):
+            if ch == 0:
+                alpha[i] = 0.0
+            elif ch != 0xFFFF:
+                if not PWM_MIN <= ch <= PWM_MAX:
+                    self.gate.refuse("bad_command", now, rx)
+                    return
+                alpha[i] = m.from_normalized(m.from_pwm(ch), self.full_scale) or 0.0
+        self.rc = ((alpha[0], alpha[1]), now + self.rc_timeout)
+
+    def _apply_unstamped(self, alpha: tuple[float, float], controls: tuple[float, float], now: float) -> int:
+        """A rudder command without a stamp (a COMMAND_LONG): applied now, in the offboard mode, armed."""
+        if not self.armed:
+            self.gate.refused["disarmed"] += 1
+            return m.MAV_RESULT_TEMPORARILY_REJECTED
+        if self.mode != self.flavor.offboard:
+            self.gate.refused["wrong_mode"] += 1
+            return m.MAV_RESULT_TEMPORARILY_REJECTED
+        self.command = alpha
+        if any(c > 1.0 or c < -1.0 for c in controls):
+            self.gate.refused["clamped"] += 1
+        self.accepted_targets += 1
+        return m.MAV_RESULT_ACCEPTED
 
     def in_window(self, stamp: int) -> bool:
         """Whether a command stamped `stamp` (time_usec) can answer a state this vehicle published:
@@ -219,6 +433,9 @@ class Vehicle:
 
     def _on_target(self, tgt: m.ActuatorTarget, rx: m.Received, now: float) -> bool:
         """True if the command was obeyed (applied, or taken as the awaited step's in lockstep)."""
+        if ActuatorPath.TARGET not in self.flavor.paths:
+            self.gate.refused["unsupported_message"] += 1  # PX4 dropped the message; ArduPilot never had it
+            return False
         if tgt.group != 0:
             self.gate.refuse("unsupported_group", now)
             return False
@@ -232,6 +449,9 @@ class Vehicle:
             return False
         if not self.armed:
             self.gate.refused["disarmed"] += 1
+            return False
+        if self.mode != self.flavor.offboard:
+            self.gate.refused["wrong_mode"] += 1
             return False
         if self.cfg.mode is Mode.LOCKSTEP:
             if stamp != self.awaited:
@@ -262,6 +482,9 @@ class Vehicle:
         now = self.clock.now()  # after the wait: the time these arrived, not when we began waiting
         for rx in received:
             self.handle(rx, now)
+        for link in self.links[1:]:  # a ground station's link: its datagrams woke the wait too
+            for rx in link.poll():
+                self.handle(rx, now, link)
         self.housekeeping(now)
 
     def _publish(self) -> None:
@@ -277,19 +500,29 @@ class Vehicle:
     def housekeeping(self, now: float) -> None:
         if self.report.due(now):
             self.gate.collect_link_refusals(now)
-        beat = self.publisher.housekeeping(now, armed=self.armed, failsafe=self.failsafe,
-                                           figures=self._status)
+        beat = self.publisher.housekeeping(now, heartbeat=self._heartbeat(), status=self._sys_status)
         if beat and self.cfg.mode is Mode.LOCKSTEP and not self.armed:
             # Waiting: the state once a second, so a controller sees where (and when) we are;
             # a restarted vehicle shows its boot time going backwards this way.
             self._say_state_again()
 
-    def _status(self) -> tuple[int, tuple[int, int, int, int], float]:
-        """SYS_STATUS's figures: refusals by slot, and the percentage of frames lost."""
+    def _heartbeat(self) -> m.Heartbeat:
+        status = m.MAV_STATE_CRITICAL if self.failsafe or self.guard.tripped else (
+            m.MAV_STATE_ACTIVE if self.armed else m.MAV_STATE_STANDBY)
+        f = self.flavor
+        return m.Heartbeat(m.MAV_TYPE_SUBMARINE, f.autopilot, f.base_mode(self.mode, self.armed),
+                           f.modes[self.mode], status)
+
+    def _sys_status(self) -> m.SysStatus:
+        """Refusals by slot, the percentage of frames lost, the sensors emulated (all healthy,
+        the rudders' outputs not while a failsafe holds them; the pre-arm check passes), and the
+        battery as the spec's "unknown": the simulation has none."""
         s = self.link.codec.stats
         total = s.decoded + s.lost
         comm, counts = self.gate.sys_status_counts(len(self.failsafe_latencies))
-        return comm, counts, 100.0 * s.lost / total if total else 0.0
+        health = SENSORS & ~(MOTOR_OUTPUTS if self.failsafe or self.guard.tripped else 0)
+        return m.SysStatus(errors_comm=comm, drop_rate_comm_percent=100.0 * s.lost / total if total else 0.0,
+                           errors_count=counts, sensors=(SENSORS, SENSORS, health | PREARM_CHECK))
 
     def _done(self) -> bool:
         if self.cfg.until_disarmed and self.was_armed and not self.armed:
@@ -366,7 +599,7 @@ class Vehicle:
                 start = self._reanchor(now, due, period)
             self._check_failsafe(self.clock.now())
             self.timing.started(now - due, self.armed and not self.failsafe)
-            applied = self.command if self.armed and not self.failsafe else (0.0, 0.0)
+            applied = self._applied(now)
             self.plant.step(applied)
             self._check_plant()
             self._publish()
@@ -393,18 +626,51 @@ class Vehicle:
         self.reanchors += 1
         return now - (self.plant.k + 1) * period
 
+    def _applied(self, now: float) -> tuple[float, float]:
+        """Realtime: the rudders this step. Disarmed or failsafe: neutral. The offboard mode: the
+        controller's command. The hold mode: neutral, or an RC override (pilot input) in force."""
+        if not self.armed or self.failsafe:
+            return (0.0, 0.0)
+        if self.mode == self.flavor.offboard:
+            return self.command
+        if self.mode == self.flavor.hold and self.rc is not None and now < self.rc[1]:
+            return self.rc[0]
+        return (0.0, 0.0)
+
     def _check_failsafe(self, now: float) -> None:
-        event = self.watch.update(now)
-        if event is LinkEvent.LOST and self.armed:
-            self.failsafe = True
-            latency = now - self.watch.last_heard
-            self.failsafe_latencies.append(latency)
-            self.publisher.say(m.MAV_SEVERITY_CRITICAL, "failsafe: controller link lost, rudders neutral")
-            log.info("failsafe after %.4f s of controller silence (timeout %g s, step %.4f s)",
-                     latency, self.cfg.failsafe_timeout, self.plant.params.dt / self.cfg.speed)
-        elif event is LinkEvent.REGAINED and self.failsafe:
+        trip = self.guard.check(now, self.armed, active=self._guarded())
+        if trip is not None:
+            self._on_trip(trip, self.guard, now)
+        if self.gcs_guard is not None:
+            trip = self.gcs_guard.check(now, self.armed, active=True)
+            if trip is not None:
+                self._on_trip(trip, self.gcs_guard, now)
+
+    def _guarded(self) -> bool:
+        """Whether the main failsafe applies now: PX4's offboard loss only in OFFBOARD."""
+        return self.guard.spec.watch is not Watch.SETPOINTS or self.mode == self.flavor.offboard
+
+    def _on_trip(self, trip: Trip, guard: Guard, now: float) -> None:
+        what = {Watch.CONTROLLER: "controller link", Watch.SETPOINTS: "offboard setpoints",
+                Watch.GCS_HEARTBEAT: "GCS heartbeat"}[guard.spec.watch]
+        if trip.regained:
             self.failsafe = False
-            self.publisher.say(m.MAV_SEVERITY_NOTICE, "failsafe cleared: controller link regained")
+            self.publisher.say(m.MAV_SEVERITY_NOTICE, f"failsafe cleared: {what} regained")
+            return
+        self.failsafe_latencies.append(trip.silence)
+        log.info("failsafe after %.4f s without %s (timeout %g s)", trip.silence, what, guard.timeout)
+        if trip.action is Action.NEUTRAL:
+            self.failsafe = True
+            self.publisher.say(m.MAV_SEVERITY_CRITICAL, f"failsafe: {what} lost, rudders neutral")
+        elif trip.action is Action.DISARM:
+            self.armed, self.command, self.rc = False, (0.0, 0.0), None
+            self.publisher.say(m.MAV_SEVERITY_CRITICAL, f"failsafe: {what} lost, disarmed")
+        elif trip.action is Action.WARN:
+            self.publisher.say(m.MAV_SEVERITY_WARNING, f"failsafe: {what} lost")
+        else:
+            mode = self.flavor.hold if trip.action is Action.HOLD_MODE else str(trip.action)
+            self.mode = mode
+            self.publisher.say(m.MAV_SEVERITY_CRITICAL, f"failsafe: {what} lost, mode {mode}")
 
     def run(self) -> None:
         log.info("vehicle %d/%d on %s; controller %d/%d; signing %s; booted %g s ago",
@@ -429,7 +695,9 @@ class Vehicle:
             "sys_status": {"errors_comm": comm, "errors_count": list(counts)},
             "failsafes": len(self.failsafe_latencies),
             "failsafe_latency_s": [round(x, 6) for x in self.failsafe_latencies],
-            "failsafe_timeout_s": self.cfg.failsafe_timeout,
+            "failsafe_timeout_s": self.guard.timeout,
+            "flavor": self.flavor.name, "mode": self.mode,
+            "params_refused": self.params.refused,
             "step_wall_s": self.plant.params.dt / self.cfg.speed,
             "clock_reanchors": self.reanchors,
             "diverged": self.diverged,
@@ -440,3 +708,49 @@ class Vehicle:
 
     def write_summary(self, path: Path) -> None:
         write_json(path, self.summary())
+
+
+def vehicle_parameters(v: Vehicle) -> list[Param]:
+    """The running vehicle's settings a ground station may read and set, under the flavor's names."""
+    names, real, integer = v.flavor.names, m.MAV_PARAM_TYPE_REAL32, m.MAV_PARAM_TYPE_INT32
+    rudders = v.plant.rudders
+
+    def set_rudders(**change: float | None) -> None:
+        rudders.cfg = dataclasses.replace(rudders.cfg, **change)
+
+    def set_controller(system: float | None = None, component: float | None = None) -> None:
+        s, c = v.gate.controller
+        v.gate.controller = (int(system) if system is not None else s,
+                             int(component) if component is not None else c)
+
+    params = [
+        Param(names["failsafe_timeout"], real, 0.1, 120.0, lambda: v.guard.timeout,
+              lambda x: setattr(v.guard, "timeout", x), "s before the failsafe"),
+        Param(names["gcs_system"], integer, 1, 255, lambda: v.gate.gcs_system,
+              lambda x: setattr(v.gate, "gcs_system", int(x)), "the ground station's system id"),
+        Param(names["controller_system"], integer, 1, 255, lambda: v.gate.controller[0],
+              lambda x: set_controller(system=x), "the controller's system id"),
+        Param(names["controller_component"], integer, 0, 255, lambda: v.gate.controller[1],
+              lambda x: set_controller(component=x), "the controller's component id"),
+        Param(names["telemetry_rate"], real, 0.1, 1000.0, lambda: v.telemetry_rate,
+              v.set_telemetry_rate, "Hz of model time, the controller link's secondary messages"),
+        Param(names["rudder_limit"], real, 0.0, v.full_scale, lambda: rudders.cfg.limit or 0.0,
+              lambda x: set_rudders(limit=x or None), "rad, 0: none"),
+        Param(names["rudder_rate"], real, 0.0, 1000.0, lambda: rudders.cfg.rate_limit or 0.0,
+              lambda x: set_rudders(rate_limit=x or None), "rad/s, 0: none"),
+    ]
+    if v.gcs_guard is not None:
+        g = v.gcs_guard
+        params.append(Param(names["gcs_timeout"], real, 1.0, 300.0, lambda: g.timeout,
+                            lambda x: setattr(g, "timeout", x), "s before the GCS-loss warning"))
+    if v.flavor.name == "ardupilot":
+        params.append(Param("FS_GCS_ENABLE", integer, 0, 4, lambda: FS_GCS_ENABLE.index(v.guard.action),
+                            lambda x: setattr(v.guard, "action", FS_GCS_ENABLE[int(x)]),
+                            "0 off, 1 warn, 2 disarm, 3 ALT_HOLD, 4 SURFACE"))
+        params.append(Param("RC_OVERRIDE_TIME", real, 0.0, 120.0, lambda: v.rc_timeout,
+                            lambda x: setattr(v, "rc_timeout", x), "s an RC override holds"))
+    return params
+
+
+# ArduSub's FS_GCS_ENABLE values (ArduSub/Parameters.cpp): what the GCS failsafe does
+FS_GCS_ENABLE: tuple[Action | str | None, ...] = (None, Action.WARN, Action.DISARM, "ALT_HOLD", "SURFACE")

@@ -93,9 +93,9 @@ def test_only_refused_commands_arriving_the_failsafe_engages(tmp_path, pair):
             refused_frames.append(_target(mav, 1, 0.1))  # stale: older than the commands obeyed
         elif kind == 1:
             refused_frames.append(_target(mav, FORGED + i, 0.1))  # out of the window
-        else:  # a command the vehicle does not support (MAV_CMD_SET_MESSAGE_INTERVAL); an arm with
+        else:  # a command the vehicle does not support (MAV_CMD_NAV_TAKEOFF); an arm with
             # param1 2 (denied)
-            command, p1 = (511, 0) if kind == 2 else (400, 2)
+            command, p1 = (22, 0) if kind == 2 else (400, 2)
             cmd = mavlink2.MAVLink_command_long_message(1, 1, command, 0, p1, 0, 0, 0, 0, 0, 0)
             refused_frames.append(cmd.pack(mav))
     plan = tmp_path / "plan.json"

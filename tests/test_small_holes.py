@@ -148,7 +148,7 @@ def test_vehicle_statustext_control_characters_are_escaped_on_the_terminal(tmp_p
 def test_frames_not_decoded_still_advance_the_senders_sequence(tmp_path):
     port = free_port()
     with Endpoint(f"udpin:127.0.0.1:{port}", 1, 1) as ep:
-        gcs = mavlink2.MAVLink(None, 255, 190)  # a ground station: heartbeats and requests we do not decode
+        gcs = mavlink2.MAVLink(None, 255, 190)  # heartbeats, and messages we do not decode
         frames = []
         for i in range(60):
             if i % 3 == 0:
@@ -156,7 +156,7 @@ def test_frames_not_decoded_still_advance_the_senders_sequence(tmp_path):
             elif i % 3 == 1:
                 msg = mavlink2.MAVLink_system_time_message(i, i)
             else:
-                msg = mavlink2.MAVLink_param_request_list_message(1, 1)
+                msg = mavlink2.MAVLink_vfr_hud_message(0, 0, 0, 0, 0, 0)
             frames.append(msg.pack(gcs))
             gcs.seq = (gcs.seq + 1) & 0xFF  # pack() does not count; MAVLink.send() would
         report = intrude(tmp_path, port, frames, interval=0.0, listen=0.0)
