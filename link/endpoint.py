@@ -142,6 +142,12 @@ class Endpoint:
         self._flooded = False  # the last poll dropped: wait() listens to the peer only
         peer_sock = getattr(self.raw, "peer_sock", None)
         self._quiet_fd = peer_sock.fileno() if peer_sock is not None else self.raw.fileno()
+        self._also: list[int] = []  # other endpoints' fds a wait wakes for (wake_with)
+
+    def wake_with(self, other: Endpoint) -> None:
+        """A wait of this endpoint also ends when `other` has something to read (a program with
+        several links waits on its first and polls the others after each wait)."""
+        self._also.append(other.raw.fileno())
 
     @property
     def stats(self) -> dict[str, Any]:
@@ -218,7 +224,7 @@ class Endpoint:
         stop = self._stop
         wakeup_fd = stop.wakeup_fd
         fd = self._wait_fd()
-        fds = [fd] if wakeup_fd is None else [fd, wakeup_fd]
+        fds = [fd, *self._also] if wakeup_fd is None else [fd, wakeup_fd, *self._also]
         readable, _, _ = select.select(fds, [], [], max(timeout, 0.0))
         if stop.stopped is not None:
             if wakeup_fd is not None:

@@ -39,6 +39,7 @@ class SimEndpoint:
         self.sent: list[tuple[float, Message]] = []  # (clock time, message as the peer decoded it)
         self._inbox: list[tuple[float, int, bytes]] = []
         self._order = 0  # ties at one time are delivered in the order scheduled
+        self._also: list[SimEndpoint] = []
 
     def deliver(self, msg: Message, at: float | None = None, codec: PymavlinkCodec | None = None) -> None:
         """Schedule `msg` from the peer (or from `codec`, a third party) at clock time `at`."""
@@ -62,13 +63,18 @@ class SimEndpoint:
             out.extend(self.codec.decode(heapq.heappop(inbox)[2], True))
         return out
 
+    def wake_with(self, other: SimEndpoint) -> None:
+        """As Endpoint.wake_with: a wait also ends at `other`'s next delivery."""
+        self._also.append(other)
+
     def receive(self, timeout: float) -> list[Received]:
         out = self.poll()
         if out:
             return out
         until = self.clock.now() + max(timeout, 0.0)
-        if self._inbox:
-            until = min(until, self._inbox[0][0])
+        for box in (self, *self._also):
+            if box._inbox:
+                until = min(until, box._inbox[0][0])
         self.clock.advance_to(until)
         return self.poll()
 

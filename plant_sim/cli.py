@@ -7,6 +7,7 @@ below the process's own is also a key of `--config FILE` (TOML or JSON, a table 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 
@@ -18,12 +19,18 @@ from plant_sim.config import OPTIONS, Settings
 from plant_sim.plant import Plant
 from plant_sim.vehicle import Vehicle
 
+# PX4 SITL's convention (ROMFS px4-rc.mavlink): the offboard API link sends to 14540, the
+# ground station's to 14550 (QGroundControl and MAVProxy listen there).
+DEFAULT_LINKS = ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")
+
 
 def parser() -> argparse.ArgumentParser:
     p = OneLineParser(prog="auv-sim", description=__doc__)
     g = p.add_argument_group("process")
-    g.add_argument("--connect", default="udpout:127.0.0.1:14540",
-                   help="pymavlink connection string (default: send to an offboard controller on 14540)")
+    g.add_argument("--connect", action="append", metavar="URL",
+                   help="a link (pymavlink connection string), given once per link: the first is the "
+                        "controller's, the others ground stations' (their own, slower rates); default, as "
+                        f"PX4 SITL: {' and '.join(DEFAULT_LINKS)} (offboard, then GCS)")
     g.add_argument("--system", type=int, default=1, help="our system id (default: 1)")
     g.add_argument("--component", type=int, default=1, help="our component id (default: 1, the autopilot)")
     g.add_argument("--tlog", type=Path, help="write a MAVProxy-format telemetry log here")
@@ -48,9 +55,16 @@ def main(argv: list[str] | None = None) -> int:
         if args.check:
             return EXIT_OK
         settings.wait.apply()  # before the link opens: a refusal leaves nothing behind
-        with Endpoint(args.connect, args.system, args.component, tlog=args.tlog, signing=signing,
-                      faults=settings.faults, stop=stop, wait=settings.wait) as link:
-            vehicle = Vehicle(settings.vehicle, Plant(settings.plant), link)
+        urls = args.connect or list(DEFAULT_LINKS)
+        if signing is not None and len(urls) > 1:
+            raise ValueError("signing covers one link: give a single --connect with --signing")
+        with contextlib.ExitStack() as links:
+            link = links.enter_context(Endpoint(urls[0], args.system, args.component, tlog=args.tlog,
+                                                signing=signing, faults=settings.faults, stop=stop,
+                                                wait=settings.wait))
+            gcs = tuple(links.enter_context(Endpoint(url, args.system, args.component, stop=stop))
+                        for url in urls[1:])
+            vehicle = Vehicle(settings.vehicle, Plant(settings.plant), link, gcs_links=gcs)
             try:
                 settle_heap()
                 vehicle.run()

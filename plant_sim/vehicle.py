@@ -180,6 +180,7 @@ class Vehicle:
                                    full_scale=self.full_scale, boot_s=cfg.boot_time)
         for link in gcs_links:
             self.publisher.add_link(link, {msg: self._every(hz) for msg, hz in GCS_RATES_HZ.items()})
+            endpoint.wake_with(link)  # type: ignore[arg-type]
         self.gate = Gate(endpoint, (cfg.controller_system, cfg.controller_component), self.publisher.say,
                          cfg.report_interval, cfg.gcs_system, self.links)
         self.armed = False
