@@ -37,6 +37,7 @@ class Guard:
         self.action: Action | str | None = spec.action if action is None else action  # None: off
         self.watch = LinkWatch(timeout, now)
         self.heard = spec.watch is not Watch.GCS_HEARTBEAT  # a GCS guard starts with the first GCS
+        self.fed = False  # the watched traffic has come at least once
         self.tripped = False  # acted on, waiting for the link (or for good, for a GCS guard)
 
     @property
@@ -50,11 +51,11 @@ class Guard:
     def feed(self, what: Watch, now: float) -> None:
         if what is self.spec.watch:
             self.watch.feed(now)
-            self.heard = True
+            self.heard = self.fed = True
 
     def fresh(self, now: float) -> bool:
         """Whether the watched traffic is coming now (PX4 takes OFFBOARD only with setpoints flowing)."""
-        return self.heard and now - self.watch.last_heard <= self.watch.timeout
+        return self.fed and now - self.watch.last_heard <= self.watch.timeout
 
     def check(self, now: float, armed: bool, active: bool) -> Trip | None:
         """`active`: the guard applies now (PX4's offboard loss: in the offboard mode)."""

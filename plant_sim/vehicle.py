@@ -414,14 +414,15 @@ class Vehicle:
         self.rc = ((alpha[0], alpha[1]), now + self.rc_timeout)
 
     def _apply_unstamped(self, alpha: tuple[float, float], controls: tuple[float, float], now: float) -> int:
-        """A rudder command without a stamp (a COMMAND_LONG): applied now, in the offboard mode, armed."""
+        """A rudder command without a stamp (a COMMAND_LONG), armed: kept in any mode (PX4 keeps an
+        actuator set's values), applied in the offboard mode (TEMPORARILY_REJECTED elsewhere)."""
         if not self.armed:
             self.gate.refused["disarmed"] += 1
             return m.MAV_RESULT_TEMPORARILY_REJECTED
+        self.command = alpha
         if self.mode != self.flavor.offboard:
             self.gate.refused["wrong_mode"] += 1
             return m.MAV_RESULT_TEMPORARILY_REJECTED
-        self.command = alpha
         if any(c > 1.0 or c < -1.0 for c in controls):
             self.gate.refused["clamped"] += 1
         self.accepted_targets += 1
