@@ -39,6 +39,7 @@ class Station:
                  state: Callable[[], PlantState], status: Callable[[], m.SysStatus]) -> None:
         self.flavor, self.publisher, self.dt = flavor, publisher, dt
         self.state, self.status = state, status
+        self.pending: list[tuple[Endpoint, m.Message]] = []
         self.version = m.AutopilotVersion(flavor.capabilities, software_version(),
                                           uid=0x4155_5600_0000_0000 | system)  # "AUV", then our id
         self.commands: dict[int, Callable[[m.CommandLong, Endpoint], int]] = {
@@ -59,8 +60,14 @@ class Station:
         msg = self.message(msg_id)
         if msg is None:
             return m.MAV_RESULT_FAILED
-        link.send(msg)
+        self.pending.append((link, msg))
         return m.MAV_RESULT_ACCEPTED
+
+    def after_ack(self) -> None:
+        """The messages asked for go after the COMMAND_ACK, as ArduPilot's queue sends them."""
+        for link, msg in self.pending:
+            link.send(msg)
+        self.pending.clear()
 
     def _request_message(self, cmd: m.CommandLong, link: Endpoint) -> int:
         msg_id = cmd.params[0]

@@ -293,6 +293,7 @@ class Vehicle:
             self.gate.refused["unsupported_command"] += 1
             result = m.MAV_RESULT_UNSUPPORTED
         self.publisher.ack(cmd.command, result, rx, via)
+        self.station.after_ack()
 
     def _may_arm(self, rx: m.Received, now: float) -> bool:
         """Arming and modes: the controller or the ground station (as real autopilots allow)."""
