@@ -482,6 +482,31 @@ def _dec_gps(pm: Any) -> m.GpsRaw:
                     pm.epv / 100)
 
 
+def _enc_mission_list(r: m.MissionRequestList) -> Values:
+    return (_int(r.target_system, U8), _int(r.target_component, U8), _int(r.mission_type, U8))
+
+
+def _dec_mission_list(pm: Any) -> m.MissionRequestList:
+    return m.MissionRequestList(pm.target_system, pm.target_component, pm.mission_type)
+
+
+def _enc_mission_count(c: m.MissionCount) -> Values:
+    return (_int(c.target_system, U8), _int(c.target_component, U8), _int(c.count, U16),
+            _int(c.mission_type, U8))
+
+
+def _dec_mission_count(pm: Any) -> m.MissionCount:
+    return m.MissionCount(pm.count, pm.target_system, pm.target_component, pm.mission_type)
+
+
+def _enc_timesync(t: m.Timesync) -> Values:
+    return (_int(t.tc1, (-(2**63), 2**63 - 1)), _int(t.ts1, (-(2**63), 2**63 - 1)))
+
+
+def _dec_timesync(pm: Any) -> m.Timesync:
+    return m.Timesync(pm.tc1, pm.ts1)
+
+
 # Each message this system speaks, once: its type, pymavlink's class (the wire layout, whose
 # msgname the parser reports), its field values and its decoder. link.lean packs and parses
 # the classes it has a layout for; pymavlink the rest.
@@ -508,6 +533,10 @@ _MESSAGES: tuple[tuple[type, type[Any], Callable[[Any], Values], Callable[[Any],
     (m.AutopilotVersion, mavlink2.MAVLink_autopilot_version_message, _enc_version, _dec_version),
     (m.HomePosition, mavlink2.MAVLink_home_position_message, _enc_home, _dec_home),
     (m.GpsRaw, mavlink2.MAVLink_gps_raw_int_message, _enc_gps, _dec_gps),
+    (m.MissionRequestList, mavlink2.MAVLink_mission_request_list_message, _enc_mission_list,
+     _dec_mission_list),
+    (m.MissionCount, mavlink2.MAVLink_mission_count_message, _enc_mission_count, _dec_mission_count),
+    (m.Timesync, mavlink2.MAVLink_timesync_message, _enc_timesync, _dec_timesync),
 )
 _ENCODERS: dict[type, tuple[type[Any], Callable[[Any], Values]]] = {t: (c, e) for t, c, e, _ in _MESSAGES}
 _DECODERS: dict[str, Callable[[Any], Any]] = {c.msgname: d for _, c, _, d in _MESSAGES}

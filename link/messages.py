@@ -270,6 +270,29 @@ class GpsRaw:
 
 
 @dataclass(frozen=True, slots=True)
+class MissionRequestList:
+    target_system: int = 1
+    target_component: int = 1
+    mission_type: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class MissionCount:
+    count: int
+    target_system: int = 0
+    target_component: int = 0
+    mission_type: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class Timesync:
+    """TIMESYNC: tc1 0 is a request; the answer carries the responder's time (ns) and echoes ts1."""
+
+    tc1: int
+    ts1: int
+
+
+@dataclass(frozen=True, slots=True)
 class CommandAck:
     command: int
     result: int
@@ -287,7 +310,7 @@ Message = (
     Heartbeat | Odometry | Attitude | LocalPositionNed | GlobalPosition | SysStatus | ServoOutputRaw
     | ActuatorOutputs | ActuatorTarget | CommandLong | CommandAck | StatusText | CommandInt | SetMode
     | RcOverride | ParamValue | ParamSet | ParamRequestRead | ParamRequestList | AutopilotVersion
-    | HomePosition | GpsRaw
+    | HomePosition | GpsRaw | MissionRequestList | MissionCount | Timesync
 )
 
 

@@ -9,7 +9,9 @@ mavlink_receiver.cpp, which agree here:
   DENIED for an id it does not stream or a negative interval other than -1; intervals are
   clamped to 1 ms .. 60 s, and counted in steps of model time (the vehicle's clock);
 - MAV_CMD_GET_HOME_POSITION (deprecated, still sent) and MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
-  (param1 = 1) as REQUEST_MESSAGE for HOME_POSITION and AUTOPILOT_VERSION.
+  (param1 = 1) as REQUEST_MESSAGE for HOME_POSITION and AUTOPILOT_VERSION;
+- MISSION_REQUEST_LIST: MISSION_COUNT 0 (the vehicle keeps no mission; its capabilities say so);
+- TIMESYNC with tc1 = 0: answered with the vehicle's time since boot (ns) and ts1 echoed.
 """
 
 from __future__ import annotations
@@ -48,6 +50,17 @@ class Station:
             m.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._capabilities,
             m.MAV_CMD_SET_MESSAGE_INTERVAL: self._set_interval,
         }
+
+    def answer(self, msg: m.Message, rx: m.Received, link: Endpoint, now_s: float) -> bool:
+        """The requests that are messages, not commands; `now_s`: the vehicle's time since boot."""
+        if isinstance(msg, m.MissionRequestList):
+            link.send(m.MissionCount(0, rx.system, rx.component, msg.mission_type))
+        elif isinstance(msg, m.Timesync):
+            if msg.tc1 == 0:
+                link.send(m.Timesync(round(now_s * 1e9), msg.ts1))
+        else:
+            return False
+        return True
 
     def message(self, msg_id: int) -> m.Message | None:
         if msg_id == pub.AUTOPILOT_VERSION:

@@ -266,6 +266,8 @@ class Vehicle:
             self._on_rc_override(msg, rx, now)
         elif kind in _PARAM_MESSAGES and self.gate.addressed(rx):
             self.params.handle(msg, (via or self.link).send)
+        elif kind is m.Timesync or (kind is m.MissionRequestList and self.gate.addressed(rx)):
+            self.station.answer(msg, rx, via or self.link, self.cfg.boot_time + self.plant.t)
 
     def _fed(self, what: Watch, now: float) -> None:
         self.guard.feed(what, now)

@@ -201,7 +201,11 @@ def test_unknown_commands_are_unsupported_from_anyone_and_known_ones_denied_for_
     s.command(22, (), 0.1, gcs=True)  # and from the ground station
     s.link.deliver(m.CommandLong(ARM, (1, 0, 0, 0, 0, 0, 0)), 0.2, codec=PymavlinkCodec(9, 9))  # a stranger
     s.link.deliver(m.CommandInt(m.MAV_CMD_REQUEST_MESSAGE, (148.0, 0, 0, 0)), 0.3)
+    s.from_gcs(m.Timesync(0, 123), 0.25)  # read before the step due at 0.25: vehicle time 0.24 s
+    s.from_gcs(m.MissionRequestList(1, 1), 0.3)
     s.vehicle.run()
+    assert [x for _, x in s.link.sent_of(m.Timesync)] == [m.Timesync(240_000_000, 123)]
+    assert [x for _, x in s.link.sent_of(m.MissionCount)] == [m.MissionCount(0, *GCS)]
     assert [r for _, r in s.acks(22)] == [m.MAV_RESULT_UNSUPPORTED] * 2
     assert [r for _, r in s.acks(ARM)] == [m.MAV_RESULT_DENIED]
     assert [r for _, r in s.acks(m.MAV_CMD_REQUEST_MESSAGE)] == [m.MAV_RESULT_ACCEPTED]
