@@ -507,6 +507,14 @@ def _dec_timesync(pm: Any) -> m.Timesync:
     return m.Timesync(pm.tc1, pm.ts1)
 
 
+def _enc_ping(g: m.Ping) -> Values:
+    return (_int(g.time_usec, U64), _int(g.seq, U32), _int(g.target_system, U8), _int(g.target_component, U8))
+
+
+def _dec_ping(pm: Any) -> m.Ping:
+    return m.Ping(pm.time_usec, pm.seq, pm.target_system, pm.target_component)
+
+
 # Each message this system speaks, once: its type, pymavlink's class (the wire layout, whose
 # msgname the parser reports), its field values and its decoder. link.lean packs and parses
 # the classes it has a layout for; pymavlink the rest.
@@ -537,6 +545,7 @@ _MESSAGES: tuple[tuple[type, type[Any], Callable[[Any], Values], Callable[[Any],
      _dec_mission_list),
     (m.MissionCount, mavlink2.MAVLink_mission_count_message, _enc_mission_count, _dec_mission_count),
     (m.Timesync, mavlink2.MAVLink_timesync_message, _enc_timesync, _dec_timesync),
+    (m.Ping, mavlink2.MAVLink_ping_message, _enc_ping, _dec_ping),
 )
 _ENCODERS: dict[type, tuple[type[Any], Callable[[Any], Values]]] = {t: (c, e) for t, c, e, _ in _MESSAGES}
 _DECODERS: dict[str, Callable[[Any], Any]] = {c.msgname: d for _, c, _, d in _MESSAGES}

@@ -293,6 +293,16 @@ class Timesync:
 
 
 @dataclass(frozen=True, slots=True)
+class Ping:
+    """PING (deprecated for TIMESYNC, still sent by MAVSDK): targets 0/0 is a request."""
+
+    time_usec: int
+    seq: int
+    target_system: int = 0
+    target_component: int = 0
+
+
+@dataclass(frozen=True, slots=True)
 class CommandAck:
     command: int
     result: int
@@ -310,7 +320,7 @@ Message = (
     Heartbeat | Odometry | Attitude | LocalPositionNed | GlobalPosition | SysStatus | ServoOutputRaw
     | ActuatorOutputs | ActuatorTarget | CommandLong | CommandAck | StatusText | CommandInt | SetMode
     | RcOverride | ParamValue | ParamSet | ParamRequestRead | ParamRequestList | AutopilotVersion
-    | HomePosition | GpsRaw | MissionRequestList | MissionCount | Timesync
+    | HomePosition | GpsRaw | MissionRequestList | MissionCount | Timesync | Ping
 )
 
 

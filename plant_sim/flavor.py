@@ -35,6 +35,12 @@ from link import messages as m
 from plant_sim.publisher import TelemetryKind
 
 
+class FlavorName(enum.StrEnum):
+    GENERIC = "generic"
+    PX4 = "px4"
+    ARDUPILOT = "ardupilot"
+
+
 class ActuatorPath(enum.StrEnum):
     """The ways a rudder command may arrive."""
 

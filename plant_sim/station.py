@@ -11,7 +11,8 @@ mavlink_receiver.cpp, which agree here:
 - MAV_CMD_GET_HOME_POSITION (deprecated, still sent) and MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
   (param1 = 1) as REQUEST_MESSAGE for HOME_POSITION and AUTOPILOT_VERSION;
 - MISSION_REQUEST_LIST: MISSION_COUNT 0 (the vehicle keeps no mission; its capabilities say so);
-- TIMESYNC with tc1 = 0: answered with the vehicle's time since boot (ns) and ts1 echoed.
+- TIMESYNC with tc1 = 0: answered with the vehicle's time since boot (ns) and ts1 echoed;
+  PING to all (targets 0/0): answered to its sender, time and sequence echoed.
 """
 
 from __future__ import annotations
@@ -58,6 +59,9 @@ class Station:
         elif isinstance(msg, m.Timesync):
             if msg.tc1 == 0:
                 link.send(m.Timesync(round(now_s * 1e9), msg.ts1))
+        elif isinstance(msg, m.Ping):
+            if msg.target_system == 0 and msg.target_component == 0:  # a request (PX4 answers it so)
+                link.send(m.Ping(msg.time_usec, msg.seq, rx.system, rx.component))
         else:
             return False
         return True

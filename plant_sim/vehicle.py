@@ -43,7 +43,7 @@ from link.options import opt
 from link.process import PeerLostError
 from link.watch import LinkWatch, Periodic
 from plant_sim.failsafe import Guard, Trip
-from plant_sim.flavor import FLAVORS, PX4_MAIN_MODE_SHIFT, Action, ActuatorPath, Flavor, Watch
+from plant_sim.flavor import FLAVORS, PX4_MAIN_MODE_SHIFT, Action, ActuatorPath, Flavor, FlavorName, Watch
 from plant_sim.gate import REFUSALS, Gate
 from plant_sim.parameters import Param, ParamServer
 from plant_sim.params import ParameterError
@@ -71,6 +71,7 @@ SENSORS = 1 | 2 | 4 | 8 | 32 | 32768
 MOTOR_OUTPUTS = 32768
 PREARM_CHECK = 0x10000000
 _PARAM_MESSAGES = (m.ParamRequestList, m.ParamRequestRead, m.ParamSet)
+_ANSWERED = (m.Timesync, m.Ping, m.MissionRequestList)  # plant_sim.station.Station.answer
 
 
 class PlantDivergedError(PeerLostError):
@@ -91,8 +92,8 @@ class VehicleConfig:
     lockstep_timeout: float = opt(5.0, "lockstep: silence before the controller is given up", "wall s")
     lockstep_resend: float = opt(0.25, "lockstep: silence before the state is sent again", "wall s")
     wait_timeout: float = opt(60.0, "wait for a controller to arm the vehicle", "wall s")
-    flavor: str = opt("generic", "the autopilot the vehicle presents itself as: generic, px4, ardupilot "
-                                 "(plant_sim.flavor)")
+    flavor: FlavorName = opt(FlavorName.GENERIC, "the autopilot the vehicle presents itself as "
+                                                 "(plant_sim.flavor)")
     failsafe_timeout: float | None = opt(None, "silence before the flavor's failsafe (generic: controller "
                                                "0.5; px4: setpoints 1; ardupilot: GCS 5)", "wall s")
     gcs_timeout: float | None = opt(None, "px4: ground-station silence before its warning (10)", "wall s")
@@ -117,8 +118,7 @@ class VehicleConfig:
                                  f"got {self.controller_system}/{self.controller_component}")
         object.__setattr__(self, "mode", Mode(self.mode))  # a name from code, checked like a flag
         object.__setattr__(self, "telemetry", TelemetryKind(self.telemetry))
-        if self.flavor not in FLAVORS:
-            raise ParameterError(f"unknown flavor {self.flavor!r}; choose from {', '.join(FLAVORS)}")
+        object.__setattr__(self, "flavor", FlavorName(self.flavor))  # a name from code, checked like a flag
         if not 1 <= self.gcs_system <= 255:
             raise ParameterError(f"gcs system id must be 1-255, got {self.gcs_system}")
         for name in ("speed", "lockstep_timeout", "lockstep_resend", "wait_timeout", "failsafe_timeout",
@@ -266,7 +266,7 @@ class Vehicle:
             self._on_rc_override(msg, rx, now)
         elif kind in _PARAM_MESSAGES and self.gate.addressed(rx):
             self.params.handle(msg, (via or self.link).send)
-        elif kind is m.Timesync or (kind is m.MissionRequestList and self.gate.addressed(rx)):
+        elif kind in _ANSWERED and (kind is not m.MissionRequestList or self.gate.addressed(rx)):
             self.station.answer(msg, rx, via or self.link, self.cfg.boot_time + self.plant.t)
 
     def _fed(self, what: Watch, now: float) -> None:
@@ -417,15 +417,16 @@ class Vehicle:
         self.rc = ((alpha[0], alpha[1]), now + self.rc_timeout)
 
     def _apply_unstamped(self, alpha: tuple[float, float], controls: tuple[float, float], now: float) -> int:
-        """A rudder command without a stamp (a COMMAND_LONG), armed: kept in any mode (PX4 keeps an
-        actuator set's values), applied in the offboard mode (TEMPORARILY_REJECTED elsewhere)."""
+        """A rudder command without a stamp (a COMMAND_LONG): applied now if armed and in the
+        offboard mode; else TEMPORARILY_REJECTED, and not kept (it was not carried out: entering
+        the offboard mode waits for the next setpoint)."""
         if not self.armed:
             self.gate.refused["disarmed"] += 1
             return m.MAV_RESULT_TEMPORARILY_REJECTED
-        self.command = alpha
         if self.mode != self.flavor.offboard:
             self.gate.refused["wrong_mode"] += 1
             return m.MAV_RESULT_TEMPORARILY_REJECTED
+        self.command = alpha
         if any(c > 1.0 or c < -1.0 for c in controls):
             self.gate.refused["clamped"] += 1
         self.accepted_targets += 1

@@ -94,8 +94,10 @@ def test_px4_offboard_needs_setpoints_flowing_and_their_loss_leaves_offboard_for
     assert 1.0 < t_lost - last_setpoint <= 1.0 + DT + EPS  # COM_OF_LOSS_T, checked once a step
     assert s.vehicle.mode == "MANUAL" and s.vehicle.armed
     rows = s.applied()
-    offboard = (rows[:, 0] > 0.5 - EPS) & (rows[:, 0] < t_lost - EPS)  # from the step it came at
-    assert np.all(rows[offboard, 1:] == (0.5, -0.25)) and offboard.sum() >= 240
+    # from the first setpoint after the mode change (0.55 s; the one at 0.5 came before it and
+    # was refused, not kept) to the failsafe
+    offboard = (rows[:, 0] > 0.55 - EPS) & (rows[:, 0] < t_lost - EPS)
+    assert np.all(rows[offboard, 1:] == (0.5, -0.25)) and offboard.sum() == round((t_lost - 0.55) / DT)
     assert np.all(rows[~offboard, 1:] == 0.0)  # before OFFBOARD, and after the failsafe for good
     # HEARTBEAT custom_mode: MANUAL (main mode 1 << 16), OFFBOARD (6 << 16), MANUAL again
     modes = [c for _, c in s.modes()]
@@ -203,7 +205,9 @@ def test_unknown_commands_are_unsupported_from_anyone_and_known_ones_denied_for_
     s.link.deliver(m.CommandInt(m.MAV_CMD_REQUEST_MESSAGE, (148.0, 0, 0, 0)), 0.3)
     s.from_gcs(m.Timesync(0, 123), 0.25)  # read before the step due at 0.25: vehicle time 0.24 s
     s.from_gcs(m.MissionRequestList(1, 1), 0.3)
+    s.from_gcs(m.Ping(77, 5), 0.3)
     s.vehicle.run()
+    assert [x for _, x in s.link.sent_of(m.Ping)] == [m.Ping(77, 5, *GCS)]
     assert [x for _, x in s.link.sent_of(m.Timesync)] == [m.Timesync(240_000_000, 123)]
     assert [x for _, x in s.link.sent_of(m.MissionCount)] == [m.MissionCount(0, *GCS)]
     assert [r for _, r in s.acks(22)] == [m.MAV_RESULT_UNSUPPORTED] * 2
