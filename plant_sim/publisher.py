@@ -219,14 +219,15 @@ class Publisher:
         lat0, lon0, alt0 = self.datum
         return m.HomePosition(self.boot_s + s.t, lat0, lon0, alt0 - self.depth, 0.0, 0.0, self.depth)
 
-    def housekeeping(self, now: float, *, heartbeat: m.Heartbeat,
+    def housekeeping(self, now: float, *, heartbeat: Callable[[], m.Heartbeat],
                      status: Callable[[], m.SysStatus]) -> bool:
         """The 1 Hz messages (wall time `now`) of each link; True when the controller's link sent
-        a heartbeat. `status` gives SYS_STATUS, asked only when one is due: this runs at every poll."""
+        a heartbeat. `heartbeat` and `status` build theirs, asked only when one is due: this runs
+        at every poll."""
         beat = False
         for i, out in enumerate(self.outs):
             if out.heartbeat.due(now):
-                out.link.send(heartbeat)
+                out.link.send(heartbeat())
                 beat |= i == 0
             if out.sys_status.due(now):
                 out.link.send(status())

@@ -171,6 +171,7 @@ class Vehicle:
                  gcs_links: tuple[Endpoint, ...] = ()) -> None:
         self.cfg, self.plant, self.link, self.clock = cfg, plant, endpoint, clock
         self.links = [endpoint, *gcs_links]  # the first is the controller's (offboard) link
+        self.gcs_links = gcs_links
         self.flavor = flavor = cfg.the_flavor
         self.mode = flavor.offboard if flavor.name == "generic" else flavor.hold  # generic: as always
         self.full_scale = plant.params.rudders.full_scale
@@ -488,7 +489,7 @@ class Vehicle:
         now = self.clock.now()  # after the wait: the time these arrived, not when we began waiting
         for rx in received:
             self.handle(rx, now)
-        for link in self.links[1:]:  # a ground station's link: its datagrams woke the wait too
+        for link in self.gcs_links:  # a ground station's link: its datagrams woke the wait too
             for rx in link.poll():
                 self.handle(rx, now, link)
         self.housekeeping(now)
@@ -506,7 +507,7 @@ class Vehicle:
     def housekeeping(self, now: float) -> None:
         if self.report.due(now):
             self.gate.collect_link_refusals(now)
-        beat = self.publisher.housekeeping(now, heartbeat=self._heartbeat(), status=self._sys_status)
+        beat = self.publisher.housekeeping(now, heartbeat=self._heartbeat, status=self._sys_status)
         if beat and self.cfg.mode is Mode.LOCKSTEP and not self.armed:
             # Waiting: the state once a second, so a controller sees where (and when) we are;
             # a restarted vehicle shows its boot time going backwards this way.
