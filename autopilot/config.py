@@ -10,9 +10,10 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
+from autopilot.actuation import Actuation, ActuatorConfig
 from autopilot.controllers.adaptive import (
     PAPER_GAMMA,
     PAPER_LAMBDA1,
@@ -31,7 +32,7 @@ from autopilot.controllers.fuzzy import (
     FuzzyAdaptiveComputedTorque,
     FuzzyGain,
 )
-from autopilot.core import Actuation, AutopilotCore
+from autopilot.core import AutopilotCore
 from autopilot.estimation import AccelerationEstimator
 from autopilot.loop import LoopConfig
 from autopilot.reference import REFERENCES, ReferenceName
@@ -135,7 +136,8 @@ class RunConfig:
 CONTROL = Section("control", ControllerSettings)
 RUN = Section("run", RunConfig)
 LOOP = Section("loop", LoopConfig)
-OPTIONS = Options(CONTROL, RUN, LOOP, RUDDERS, FAULTS, WAIT)
+ACTUATOR = Section("actuator", ActuatorConfig)
+OPTIONS = Options(CONTROL, RUN, LOOP, ACTUATOR, RUDDERS, FAULTS, WAIT)
 
 
 @dataclass(frozen=True, slots=True)
@@ -148,16 +150,21 @@ class Settings:
     rudders: Rudders
     faults: FaultSpec | None
     wait: WaitConfig
+    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
+
+    def __post_init__(self) -> None:
+        self.actuator.check(self.rudders.full_scale)  # a profile too coarse for the rudders' range
 
     @classmethod
     def from_tables(cls, tables: Mapping[str, Table]) -> Settings:
         return cls(build(ControllerSettings, tables.get("control"), "control"),
                    build(RunConfig, tables.get("run"), "run"), build(LoopConfig, tables.get("loop"), "loop"),
                    build(Rudders, tables.get("rudders"), "rudders"), faults_from(tables.get("faults")),
-                   build(WaitConfig, tables.get("wait"), "wait"))
+                   build(WaitConfig, tables.get("wait"), "wait"),
+                   build(ActuatorConfig, tables.get("actuator"), "actuator"))
 
     def actuation(self) -> Actuation:
-        return Actuation(full_scale=self.rudders.full_scale)
+        return Actuation(full_scale=self.rudders.full_scale, cfg=self.actuator)
 
     def core(self) -> AutopilotCore:
         """Reference, controller, estimator; commands saturate at the wire's full scale."""

@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 from array import array
 from collections import namedtuple
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -18,7 +17,6 @@ from autopilot.estimation import AccelerationEstimator
 from autopilot.reference import Reference
 from link import messages as m
 from link import signals as sig
-from link.description import WIRE_FULL_SCALE_RAD
 
 
 def measurement_from_odometry(od: m.Odometry, t: float | None = None) -> Measurement:
@@ -56,21 +54,6 @@ def measurement_from_ned(att: m.Attitude, pos: m.LocalPositionNed, t: float | No
 TRACE_FIELDS = (sig.T, sig.Y, sig.PSI, sig.Y_D, sig.PSI_D, sig.E_Y, sig.E_PSI,
                 sig.ALPHA_S_CMD, sig.ALPHA_B_CMD)
 TraceRow = namedtuple("TraceRow", TRACE_FIELDS)  # one step of the trace, read by name
-
-
-@dataclass(frozen=True, slots=True)
-class Actuation:
-    """Rudder angles (rad) and how they go on the wire (normalized by full_scale)."""
-
-    full_scale: float = WIRE_FULL_SCALE_RAD  # rad per unit normalized command (the vehicle's rudder range)
-    target_system: int = 1  # the vehicle found: the loop sets its ids (autopilot.loop)
-    target_component: int = 1
-
-    def command(self, stamp_us: int, alpha_s: float, alpha_b: float) -> m.ActuatorTarget:
-        fs = self.full_scale
-        controls = (m.to_normalized(alpha_s, fs), m.to_normalized(alpha_b, fs))
-        return m.ActuatorTarget(stamp_us * 1e-6, controls, self.target_system, self.target_component,
-                                stamp_us)
 
 
 class AutopilotCore:

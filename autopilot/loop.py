@@ -22,10 +22,12 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from autopilot.core import Actuation, AutopilotCore
+from autopilot.actuation import ENGAGE, PROOF_OF_LIFE_S, Actuation
+from autopilot.core import AutopilotCore
 from autopilot.intake import Intake, Poll, State
 from autopilot.recorder import Recorder
 from autopilot.supervisor import Supervisor
@@ -87,9 +89,10 @@ class ControlLoop:
         self.recorder = Recorder(telemetry, cfg.map_every, cfg.progress)
         self.tel = telemetry
         self._vehicle: tuple[int, int] | None = None
+        self.vehicle_autopilot = m.MAV_AUTOPILOT_GENERIC  # HEARTBEAT.autopilot of the vehicle found
         self.heartbeat = Periodic(1.0)
         self._acks: dict[int, int] = {}
-        self._last_command: m.ActuatorTarget | None = None
+        self._last_command: tuple[m.Message, ...] | None = None  # the last step's, per the profile
         self._deferred: tuple[Poll, float] | None = None  # a state received while arming
         self.t = 0.0  # run time of the last state controlled on
         self.resyncs = 0
@@ -139,6 +142,7 @@ class ControlLoop:
             for rx in self.link.receive(0.2):
                 if isinstance(rx.msg, m.Heartbeat) and rx.msg.type in VEHICLE_TYPES:
                     self.vehicle = (rx.system, rx.component)
+                    self.vehicle_autopilot = rx.msg.autopilot
             self._send_heartbeat(self.clock.now())
         pin = getattr(getattr(self.link, "raw", None), "pin", None)
         if pin is not None:
@@ -154,20 +158,58 @@ class ControlLoop:
             self.supervisor.released()
         cmd = m.CommandLong(m.MAV_CMD_COMPONENT_ARM_DISARM, (1.0 if arm else 0.0, 0, 0, 0, 0, 0, 0),
                             *self.vehicle)
-        self._acks.pop(m.MAV_CMD_COMPONENT_ARM_DISARM, None)
+        result = self._until_acked(cmd, lambda r: r is not None)
+        if arm and result == m.MAV_RESULT_ACCEPTED:
+            self.supervisor.armed(self.clock.now())
+        return result == m.MAV_RESULT_ACCEPTED
+
+    def _until_acked(self, cmd: m.CommandLong, done: Callable[[int | None], bool],
+                     before: Callable[[], None] | None = None) -> int | None:
+        """`cmd` every ARM_RETRY_S (after `before()`) until its COMMAND_ACK's result is `done` or
+        ack_timeout passes; the last result (None: no answer). States meanwhile wait (deferred)."""
+        self._acks.pop(cmd.command, None)
         deadline = self.clock.now() + self.cfg.ack_timeout
         while self.clock.now() < deadline:
+            if before is not None:
+                before()
+            self._acks.pop(cmd.command, None)
             self.link.send(cmd)
             retry = self.clock.now() + ARM_RETRY_S
             while (now := self.clock.now()) < min(retry, deadline):
                 self._dispatch(self.link.receive(min(0.05, min(retry, deadline) - now)), control=False)
-                result = self._acks.get(m.MAV_CMD_COMPONENT_ARM_DISARM)
-                if result is not None:
-                    if arm and result == m.MAV_RESULT_ACCEPTED:
-                        self.supervisor.armed(self.clock.now())
-                        self._answer_deferred()
-                    return result == m.MAV_RESULT_ACCEPTED
-        return False
+                result = self._acks.get(cmd.command)
+                if result is not None and (done(result) or result != m.MAV_RESULT_TEMPORARILY_REJECTED):
+                    return result
+        return self._acks.get(cmd.command)
+
+    def engage(self) -> None:
+        """The mode in which the vehicle applies this profile's commands, if its autopilot has
+        one (autopilot.actuation.ENGAGE): PX4's OFFBOARD after a second of neutral setpoints
+        (PX4 takes it only with setpoints flowing), ArduPilot's GUIDED or MANUAL."""
+        assert self.vehicle is not None
+        mode = ENGAGE.get((self.vehicle_autopilot, self.act.cfg.actuator))
+        if mode is None:
+            return
+        name, params = mode
+        if self.vehicle_autopilot == m.MAV_AUTOPILOT_PX4:
+            self._proof_of_life(PROOF_OF_LIFE_S)
+        cmd = m.CommandLong(m.MAV_CMD_DO_SET_MODE, (*params, 0, 0, 0, 0), *self.vehicle)  # type: ignore[arg-type]
+        neutral = lambda: self._send_all(self.act.messages(max(self.intake.last_us, 0), 0.0, 0.0))  # noqa: E731
+        result = self._until_acked(cmd, lambda r: r == m.MAV_RESULT_ACCEPTED, before=neutral)
+        if result != m.MAV_RESULT_ACCEPTED:
+            raise ControlLostError(f"the vehicle did not take mode {name} for --actuator "
+                                   f"{self.act.cfg.actuator} (COMMAND_ACK result {result})")
+        log.info("vehicle in mode %s for --actuator %s", name, self.act.cfg.actuator)
+        self.recorder.event(self.t, f"mode {name}")
+
+    def _proof_of_life(self, seconds: float) -> None:
+        """Neutral setpoints at 10 Hz for `seconds` (states meanwhile wait, deferred)."""
+        end = self.clock.now() + seconds
+        while (now := self.clock.now()) < end:
+            self._send_all(self.act.messages(max(self.intake.last_us, 0), 0.0, 0.0))
+            until = min(end, now + 0.1)
+            while (now := self.clock.now()) < until:
+                self._dispatch(self.link.receive(until - now), control=False)
 
     def _answer_deferred(self) -> None:
         """A lockstep vehicle publishes its first state as it acknowledges the arming, often in
@@ -196,7 +238,7 @@ class ControlLoop:
         if poll.newest is not None:
             self._control(poll, now)
         elif poll.repeat and self._last_command is not None:
-            self.link.send(self._last_command)  # the vehicle said a state again: our answer was lost
+            self._send_all(self._last_command)  # the vehicle said a state again: our answer was lost
 
     def _control(self, poll: Poll, arrived: float) -> None:
         assert poll.newest is not None
@@ -276,10 +318,14 @@ class ControlLoop:
             if self.refused["controller_nonfinite"] == 1:
                 log.warning("non-finite controller output at run time %.3f s; sending neutral", t)
             alpha_s = alpha_b = 0.0
-        self._last_command = self.act.command(state.stamp_us, alpha_s, alpha_b)
-        self.link.send(self._last_command)
+        self._last_command = self.act.messages(state.stamp_us, alpha_s, alpha_b)
+        self._send_all(self._last_command)
         self.recorder.step(meas, state.north, (alpha_s, alpha_b), self.core.last,
                            self.core.controller.terms(), arrived, self.clock.now(), self._link_figures)
+
+    def _send_all(self, messages: tuple[m.Message, ...]) -> None:
+        for msg in messages:
+            self.link.send(msg)
 
     def _link_figures(self) -> dict[str, float]:
         """For the recording's once-a-second link health (asked only then)."""
@@ -295,7 +341,7 @@ class ControlLoop:
         if not holding:
             log.warning("no telemetry for %.3f s: rudders neutral until it returns", sup.hold_latencies[-1])
             self.recorder.event(self.t, "telemetry lost: commanding neutral rudders", "WARN")
-        self.link.send(self.act.command(max(self.intake.last_us, 0), 0.0, 0.0))
+        self._send_all(self.act.messages(max(self.intake.last_us, 0), 0.0, 0.0))
 
     def _check_disarm(self, now: float) -> None:
         if not self.supervisor.disarm_due(now):
@@ -319,6 +365,8 @@ class ControlLoop:
         reason, self._rearm_reason = self._rearm_reason, None
         if not self.set_armed(True):
             raise ControlLostError(f"{reason} did not accept the arm command")
+        self.engage()  # a rebooted vehicle is back in its boot mode
+        self._answer_deferred()
         self.recorder.event(self.t, f"armed again ({reason})")
 
     # --- the run ------------------------------------------------------------------------
@@ -327,6 +375,8 @@ class ControlLoop:
         if not self.set_armed(True):
             raise ControlLostError("the vehicle did not accept the arm command")
         self.recorder.event(self.t, "armed")
+        self.engage()
+        self._answer_deferred()  # the state that came with the arming (or the mode): the run's first
         self.supervisor.state(self.clock.now())
         while not self.done:
             wait = min(0.1, self.supervisor.wake(self.clock.now()) + 1e-4)

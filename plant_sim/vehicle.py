@@ -416,6 +416,7 @@ class Vehicle:
                     return
                 alpha[i] = m.from_normalized(m.from_pwm(ch), self.full_scale) or 0.0
         self.rc = ((alpha[0], alpha[1]), now + self.rc_timeout)
+        self.accepted_targets += 1
 
     def _apply_unstamped(self, alpha: tuple[float, float], controls: tuple[float, float], now: float) -> int:
         """A rudder command without a stamp (a COMMAND_LONG): applied now if armed and in the

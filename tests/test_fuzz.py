@@ -23,8 +23,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink2
 
+from autopilot.actuation import Actuation
 from autopilot.controllers.feedback_linearization import FeedbackLinearization
-from autopilot.core import Actuation, AutopilotCore
+from autopilot.core import AutopilotCore
 from autopilot.launch import cosim
 from autopilot.loop import ControlLoop, LoopConfig
 from autopilot.reference import PAPER_REFERENCE

@@ -48,15 +48,17 @@ def _settings(side: str, argv: list[str]):
 
 def _through_hil(side: str, argv: list[str]):
     """What auv-hil gives that side for these flags: its plan, rendered and parsed by the side."""
-    p = hil.plan(hil.parser().parse_args(argv))
+    # an autopilot's flags with a real-time vehicle: lockstep refuses the profiles without a stamp
+    p = hil.plan(hil.parser().parse_args(argv if side == "vehicle" else [*argv, "--mode", "realtime"]))
     if side == "vehicle":
         return _settings(side, vehicle_config.OPTIONS.argv(p.vehicle_tables))
     return _settings(side, autopilot_config.OPTIONS.argv(p.autopilot_tables))
 
 
 # Some values are valid only beside another: ArduPilot-style telemetry needs real time, a fault
-# seed matters only when some fault is on.
-CONTEXTS = ({}, {"vehicle": {"mode": "realtime"}}, {"faults": {"loss": 0.1}})
+# seed matters only when some fault is on, a rudder's channel only with a profile that has channels.
+CONTEXTS = ({}, {"vehicle": {"mode": "realtime"}}, {"faults": {"loss": 0.1}},
+            {"actuator": {"actuator": "do-set-actuator"}})
 
 
 def _sample(side: str, leaf: Leaf) -> list[str] | None:

@@ -117,8 +117,9 @@ def test_rearm_allows_one_re_arm_after_a_disarm_by_another(tmp_path, pair):
 
 
 def test_a_run_that_controlled_nothing_is_an_error():
+    from autopilot.actuation import Actuation
     from autopilot.controllers.feedback_linearization import FeedbackLinearization
-    from autopilot.core import Actuation, AutopilotCore
+    from autopilot.core import AutopilotCore
     from autopilot.loop import ControlLoop, LoopConfig
     from autopilot.reference import PAPER_REFERENCE
     from autopilot.telemetry import Telemetry

@@ -16,8 +16,9 @@ import math
 import numpy as np
 import pytest
 
+from autopilot.actuation import Actuation
 from autopilot.controllers.feedback_linearization import FeedbackLinearization
-from autopilot.core import Actuation, AutopilotCore
+from autopilot.core import AutopilotCore
 from autopilot.intake import RESTART_STATES
 from autopilot.loop import ControlLoop, LoopConfig
 from autopilot.reference import PAPER_REFERENCE

@@ -21,10 +21,11 @@ from pathlib import Path
 import numpy as np
 
 from autopilot import config as autopilot_config
+from autopilot.actuation import Profile
 from autopilot.summary import format_summary, write_summary
 from link.clock import WALL
 from link.description import add_preset_arguments, layered
-from link.options import Options, Table
+from link.options import OptionError, Options, Table
 from link.process import EXIT_LINK, EXIT_OK, Interrupted, OneLineParser, Stop, run_main
 from link.signing import write_key
 from link.transport import free_port
@@ -78,6 +79,10 @@ def plan(args: argparse.Namespace) -> Plan:
     # runs until the autopilot disarms it at the end, as a launcher's vehicle should.
     vehicle_table = dict(sim.get("vehicle", {}))
     lockstep = vehicle_config.Settings.from_tables(sim).vehicle.mode is Mode.LOCKSTEP
+    profile = autopilot.actuator.actuator
+    if lockstep and not profile.stamped:
+        raise OptionError(f"lockstep needs a time-stamped rudder command (each step's answers its state), "
+                          f"which --actuator {profile} has not; use --mode realtime or --actuator target")
     vehicle_table.update({"duration": autopilot.loop.duration} if lockstep else {"until_disarmed": True})
     sim = {**sim, "vehicle": vehicle_table}
     return Plan(sim, ap, vehicle_config.Settings.from_tables(sim), autopilot)
@@ -90,6 +95,8 @@ def commands(args: argparse.Namespace, p: Plan, run_dir: Path, port: int) -> tup
            *vehicle_config.OPTIONS.argv(p.vehicle_tables)]
     ap = [sys.executable, "-m", "autopilot", "--connect", f"udpin:127.0.0.1:{port}",
           "--run-dir", str(run_dir), *AUTOPILOT.argv(p.autopilot_tables)]
+    if p.autopilot.actuator.actuator is Profile.RC_OVERRIDE:
+        ap += ["--system", str(p.vehicle.vehicle.gcs_system)]  # overrides count only from the GCS id
     if args.viewer:
         ap.append("--viewer")
     if args.no_recording:

@@ -26,8 +26,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from autopilot.actuation import Actuation
 from autopilot.controllers.feedback_linearization import FeedbackLinearization
-from autopilot.core import Actuation, measurement_from_odometry
+from autopilot.core import measurement_from_odometry
 from autopilot.reference import PAPER_REFERENCE
 from autopilot.telemetry import Telemetry
 from link import messages as m
