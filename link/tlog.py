@@ -90,3 +90,32 @@ class TlogWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class TlogError(ValueError):
+    """A file that is not a tlog (a record that is no MAVLink frame)."""
+
+
+def read_tlog(path: Path | str, max_records: int = 50_000_000) -> list[tuple[int, bytes]]:
+    """The records of a tlog (MAVProxy's format: this module's, or a real vehicle's): (wall-clock
+    us since the epoch, one MAVLink 1 or 2 frame). A record cut short at the end (a writer
+    killed mid-write) ends the list; a record that is not a frame raises TlogError."""
+    data = Path(path).read_bytes()
+    out: list[tuple[int, bytes]] = []
+    i, n = 0, len(data)
+    while i + _STAMP.size + 3 <= n and len(out) < max_records:
+        (stamp,) = _STAMP.unpack_from(data, i)
+        j = i + _STAMP.size
+        magic, length = data[j], data[j + 1]
+        if magic == 0xFD:  # MAVLink 2: 10-byte header, CRC, a 13-byte signature if flagged
+            size = 10 + length + 2 + (13 if data[j + 2] & 1 else 0)
+        elif magic == 0xFE:  # MAVLink 1: 6-byte header, CRC
+            size = 6 + length + 2
+        else:
+            raise TlogError(f"{path}: byte {j} is 0x{magic:02x}, not the start of a MAVLink frame "
+                            f"(not a tlog?)")
+        if j + size > n:
+            break
+        out.append((stamp, data[j:j + size]))
+        i = j + size
+    return out

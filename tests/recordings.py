@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 from pymavlink import mavutil
 from rerun.chunk import RrdReader
 
@@ -36,3 +37,19 @@ def tlog_messages(path: Path) -> list:
 
 def tlog_counts(path: Path) -> Counter:
     return Counter((msg.get_type(), msg.get_srcComponent()) for msg in tlog_messages(path))
+
+
+def rrd_series(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
+    """(model_time in ns, value) of one scalar entity of a recording, in time order."""
+    times, values = [], []
+    for chunk in RrdReader(path).stream():
+        if chunk.is_static or str(chunk.entity_path).lstrip("/") != entity:
+            continue
+        batch = chunk.to_record_batch()
+        times.append(np.asarray(batch.column("model_time").cast("int64")))
+        values.append(np.asarray([v[0] for v in batch.column("Scalars:scalars").to_pylist()], dtype=float))
+    if not times:
+        return np.zeros(0, dtype=np.int64), np.zeros(0)
+    t, v = np.concatenate(times), np.concatenate(values)
+    order = np.argsort(t, kind="stable")
+    return t[order], v[order]
