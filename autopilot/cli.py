@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from autopilot import preflight
 from autopilot.config import OPTIONS, Settings
 from autopilot.core import AutopilotCore
 from autopilot.loop import ControlLoop
@@ -18,7 +19,7 @@ from autopilot.summary import format_summary, tracking_summary, write_summary
 from link.clock import WALL
 from link.description import add_preset_arguments, layered
 from link.endpoint import Endpoint
-from link.process import EXIT_OK, OneLineParser, Stop, run_main, settle_heap
+from link.process import EXIT_OK, ControlLostError, OneLineParser, Stop, run_main, settle_heap
 from link.signing import add_signing_args, signing_from
 
 if TYPE_CHECKING:
@@ -45,6 +46,9 @@ def parser() -> argparse.ArgumentParser:
                    help="JSON of true parameter series from a launcher, for the recording only "
                         "(the controller never sees it)")
     g.add_argument("--tlog", type=Path, default=None, help="also write this side's MAVProxy-format tlog here")
+    g.add_argument("--dry-run", action="store_true",
+                   help="connect, say what the vehicle is (ids, autopilot, version, telemetry rates, the "
+                        "actuator profile) and exit without arming")
     add_preset_arguments(p)
     OPTIONS.add_to(p)
     add_signing_args(p)
@@ -113,6 +117,11 @@ def main(argv: list[str] | None = None) -> int:
         settings.wait.apply()  # before the link opens: a refusal leaves nothing behind
         with Endpoint(args.connect, args.system, args.component, tlog=args.tlog, signing=signing_from(args),
                       faults=settings.faults, stop=stop, wait=settings.wait) as link:
+            if args.dry_run:  # nothing recorded, nothing armed
+                from autopilot.telemetry import Telemetry as NoRecording  # (rerun's import: only now)
+
+                dry_run(ControlLoop(settings.loop, core, settings.actuation(), link, NoRecording(None)))
+                return EXIT_OK
             # Created once the link is open: a refused start leaves no empty run directory.
             run_dir.mkdir(parents=True, exist_ok=True)
             with open_telemetry(args, run_dir) as tel:
@@ -121,6 +130,16 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_OK
 
     return run_main("auv-autopilot", body)
+
+
+def dry_run(loop: ControlLoop) -> None:
+    """--dry-run: what the vehicle is, its telemetry and the profile; no arming. Exit 3 if the
+    pre-flight check would refuse the run."""
+    loop.wait_for_vehicle()
+    lines, problem = preflight.survey(loop)
+    print(preflight.as_text(lines, problem), flush=True)
+    if problem is not None:
+        raise ControlLostError(problem)
 
 
 def control(args: argparse.Namespace, settings: Settings, core: AutopilotCore, link: Endpoint,

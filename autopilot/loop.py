@@ -26,6 +26,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from autopilot import preflight
 from autopilot.actuation import ENGAGE, PROOF_OF_LIFE_S, Actuation
 from autopilot.core import AutopilotCore
 from autopilot.intake import Intake, Poll, State
@@ -68,9 +69,13 @@ class LoopConfig:
     map_every: int = opt(20, "steps between path points in the recording")
     progress: float | None = opt(None, "log the run time every this many s", "model s")
     rearm: bool = opt(False, "re-arm once a vehicle that someone else disarmed (else the run ends, exit 3)")
+    min_rate: float = opt(5.0, "pre-flight: the slowest state telemetry the law is run on",
+                          "Hz of vehicle time")
+    preflight_timeout: float = opt(3.0, "pre-flight: wait for the vehicle's first state", "wall s")
 
     def __post_init__(self) -> None:
-        for name in ("duration", "wait_timeout", "telemetry_timeout", "ack_timeout"):
+        for name in ("duration", "wait_timeout", "telemetry_timeout", "ack_timeout", "min_rate",
+                     "preflight_timeout"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"--{name.replace('_', '-')} must be positive, got {value}")
@@ -372,6 +377,7 @@ class ControlLoop:
     # --- the run ------------------------------------------------------------------------
     def run(self) -> None:
         self.wait_for_vehicle()
+        preflight.check(self)  # a state, fast enough: else no arming
         if not self.set_armed(True):
             raise ControlLostError("the vehicle did not accept the arm command")
         self.recorder.event(self.t, "armed")

@@ -62,6 +62,7 @@ LINGER_S = 2.0  # wall s after the last step for the controller to disarm
 # The window's edges are widened by this much: a controller on ArduPilot telemetry echoes the
 # state's time_boot_ms (ms, rounded), which may lie up to 0.5 ms after the state's time_usec.
 STAMP_SLACK_US = 1000
+WAITING_STATE_S = 0.1  # lockstep, not armed: the state said again this often (wall s)
 RC_OVERRIDE_TIME_S = 3.0  # ArduPilot's RC_OVERRIDE_TIME default (RC_Channels_VarInfo.h)
 PWM_MIN, PWM_MAX = 800, 2200  # us: what a servo command may ask (ArduPilot's SERVOn_MIN/MAX range)
 # SYS_STATUS sensor bits (MAV_SYS_STATUS_SENSOR_*): what the simulation emulates from its truth
@@ -202,6 +203,7 @@ class Vehicle:
         self.accepted_commands = 0  # from the controller (ints, not a Counter: this is per step)
         self.accepted_targets = 0
         self.report = Periodic(0.2)  # wall s between collections of the link's refusal counters
+        self.waiting = Periodic(WAITING_STATE_S)
         self.reanchors = 0
         self.diverged: str | None = None  # why the plant was stopped, if it diverged
         self.timing = StepTiming(lockstep=cfg.mode is Mode.LOCKSTEP)
@@ -508,10 +510,11 @@ class Vehicle:
     def housekeeping(self, now: float) -> None:
         if self.report.due(now):
             self.gate.collect_link_refusals(now)
-        beat = self.publisher.housekeeping(now, heartbeat=self._heartbeat, status=self._sys_status)
-        if beat and self.cfg.mode is Mode.LOCKSTEP and not self.armed:
-            # Waiting: the state once a second, so a controller sees where (and when) we are;
-            # a restarted vehicle shows its boot time going backwards this way.
+        self.publisher.housekeeping(now, heartbeat=self._heartbeat, status=self._sys_status)
+        if self.cfg.mode is Mode.LOCKSTEP and not self.armed and self.waiting.due(now):
+            # Waiting: the state every WAITING_STATE_S, so a controller sees where (and when) we
+            # are, and that our time stands still (a lockstep vehicle waiting, not a slow one:
+            # autopilot.preflight); a restarted vehicle shows its boot time going backwards.
             self._say_state_again()
 
     def _heartbeat(self) -> m.Heartbeat:
