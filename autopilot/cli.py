@@ -91,7 +91,8 @@ def finish(settings: Settings, run_dir: Path, loop: ControlLoop, wall: float) ->
                    steps_per_s=summary["steps"] / wall if wall > 0 else 0.0,
                    link=link_summary(loop, wall), recording_counts=loop.tel.counts(),
                    time=loop.time_bases(),
-                   final_terms=loop.core.controller.terms(), safety=loop.safety())
+                   final_terms=loop.core.controller.terms(), safety=loop.safety(),
+                   units={"length_m": settings.scale.length, "time_s": settings.scale.time})
     write_summary(run_dir / "summary.json", summary)
     return summary
 
@@ -120,7 +121,8 @@ def main(argv: list[str] | None = None) -> int:
             if args.dry_run:  # nothing recorded, nothing armed
                 from autopilot.telemetry import Telemetry as NoRecording  # (rerun's import: only now)
 
-                dry_run(ControlLoop(settings.loop, core, settings.actuation(), link, NoRecording(None)))
+                dry_run(ControlLoop(settings.loop, core, settings.actuation(), link, NoRecording(None),
+                                 scale=settings.scale))
                 return EXIT_OK
             # Created once the link is open: a refused start leaves no empty run directory.
             run_dir.mkdir(parents=True, exist_ok=True)
@@ -147,7 +149,7 @@ def control(args: argparse.Namespace, settings: Settings, core: AutopilotCore, l
     """Run the loop; the summary is written however it ends."""
     if args.truth is not None:
         log_truth(tel, args.truth)
-    loop = ControlLoop(settings.loop, core, settings.actuation(), link, tel)
+    loop = ControlLoop(settings.loop, core, settings.actuation(), link, tel, scale=settings.scale)
     start = WALL.now()
     try:
         settle_heap()

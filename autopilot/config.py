@@ -37,7 +37,7 @@ from autopilot.estimation import AccelerationEstimator
 from autopilot.loop import LoopConfig
 from autopilot.reference import REFERENCES, ReferenceName
 from link.coefficients import PAPER, Coefficients
-from link.description import RUDDERS, Rudders
+from link.description import RUDDERS, SCALE, Rudders, Scale
 from link.endpoint import WAIT, WaitConfig
 from link.faults import FAULTS, FaultSpec, faults_from
 from link.options import OptionError, Options, Section, Table, build, opt
@@ -137,7 +137,7 @@ CONTROL = Section("control", ControllerSettings)
 RUN = Section("run", RunConfig)
 LOOP = Section("loop", LoopConfig)
 ACTUATOR = Section("actuator", ActuatorConfig)
-OPTIONS = Options(CONTROL, RUN, LOOP, ACTUATOR, RUDDERS, FAULTS, WAIT)
+OPTIONS = Options(CONTROL, RUN, LOOP, ACTUATOR, RUDDERS, SCALE, FAULTS, WAIT)
 
 
 @dataclass(frozen=True, slots=True)
@@ -151,6 +151,7 @@ class Settings:
     faults: FaultSpec | None
     wait: WaitConfig
     actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
+    scale: Scale = field(default_factory=Scale)
 
     def __post_init__(self) -> None:
         self.actuator.check(self.rudders.full_scale)  # a profile too coarse for the rudders' range
@@ -161,7 +162,8 @@ class Settings:
                    build(RunConfig, tables.get("run"), "run"), build(LoopConfig, tables.get("loop"), "loop"),
                    build(Rudders, tables.get("rudders"), "rudders"), faults_from(tables.get("faults")),
                    build(WaitConfig, tables.get("wait"), "wait"),
-                   build(ActuatorConfig, tables.get("actuator"), "actuator"))
+                   build(ActuatorConfig, tables.get("actuator"), "actuator"),
+                   build(Scale, tables.get("scale"), "scale"))
 
     def actuation(self) -> Actuation:
         return Actuation(full_scale=self.rudders.full_scale, cfg=self.actuator)

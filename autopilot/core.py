@@ -17,6 +17,7 @@ from autopilot.estimation import AccelerationEstimator
 from autopilot.reference import Reference
 from link import messages as m
 from link import signals as sig
+from link.description import Scale
 
 
 def measurement_from_odometry(od: m.Odometry, t: float | None = None) -> Measurement:
@@ -48,6 +49,16 @@ def measurement_from_ned(att: m.Attitude, pos: m.LocalPositionNed, t: float | No
     psi = att.yaw
     v = -pos.vx * math.sin(psi) + pos.vy * math.cos(psi)
     return Measurement(t=pos.time_s if t is None else t, y=pos.y, psi=psi, v=v, r=att.yawspeed, ydot=pos.vy)
+
+
+def to_model(meas: Measurement, scale: Scale) -> Measurement:
+    """A measurement off the wire (SI) in the model's units (the prime system, eqs 3-4): lengths
+    over L, speeds over U, the yaw rate over U/L, accelerations over U^2/L; angles unchanged.
+    `meas.t` is already run time in model seconds (the loop divides by L/U)."""
+    L, U = scale.length, scale.speed
+    acc = U * U / L
+    return Measurement(meas.t, meas.y / L, meas.psi, meas.v / U, meas.r / scale.rate, meas.ydot / U,
+                       meas.ydd / acc, meas.psidd * L * L / (U * U))
 
 
 # The trace's columns, names of link.signals: alpha_s_cmd, alpha_b_cmd are the commanded rudders.

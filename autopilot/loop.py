@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 from autopilot import preflight
 from autopilot.actuation import ENGAGE, PROOF_OF_LIFE_S, Actuation
-from autopilot.core import AutopilotCore
+from autopilot.core import AutopilotCore, to_model
 from autopilot.intake import Intake, Poll, State
 from autopilot.recorder import Recorder
 from autopilot.supervisor import Supervisor
@@ -37,6 +37,7 @@ from link import messages as m
 from link import sanity
 from link import signals as sig
 from link.clock import WALL, Clock
+from link.description import NONDIMENSIONAL, Scale
 from link.endpoint import Endpoint
 from link.options import opt
 from link.process import ControlLostError, PeerLostError
@@ -69,6 +70,7 @@ class LoopConfig:
     map_every: int = opt(20, "steps between path points in the recording")
     progress: float | None = opt(None, "log the run time every this many s", "model s")
     rearm: bool = opt(False, "re-arm once a vehicle that someone else disarmed (else the run ends, exit 3)")
+    preflight: bool = opt(True, "check the vehicle's state telemetry before arming (autopilot.preflight)")
     min_rate: float = opt(5.0, "pre-flight: the slowest state telemetry the law is run on",
                           "Hz of vehicle time")
     preflight_timeout: float = opt(3.0, "pre-flight: wait for the vehicle's first state", "wall s")
@@ -86,10 +88,13 @@ class LoopConfig:
 
 class ControlLoop:
     def __init__(self, cfg: LoopConfig, core: AutopilotCore, actuation: Actuation, endpoint: Endpoint,
-                 telemetry: Telemetry, clock: Clock = WALL) -> None:
+                 telemetry: Telemetry, clock: Clock = WALL, scale: Scale = NONDIMENSIONAL) -> None:
         self.cfg, self.core, self.act, self.link, self.clock = cfg, core, actuation, endpoint, clock
+        # The wire is SI, the laws and run time the model's (link.description.Scale): vehicle
+        # seconds are model seconds times T = L / U
+        self.scale, self.T = scale, scale.time
         self.intake = Intake()
-        self.timebase = TimeBase(core.dt_nominal)
+        self.timebase = TimeBase(core.dt_nominal * self.T)  # on the vehicle's stamps
         self.supervisor = Supervisor(cfg.hold_timeout, cfg.telemetry_timeout, clock.now())
         self.recorder = Recorder(telemetry, cfg.map_every, cfg.progress)
         self.tel = telemetry
@@ -127,7 +132,7 @@ class ControlLoop:
     @property
     def end(self) -> float:
         """Run time (s) of the run's end: states from here on are past it."""
-        return self.cfg.duration - 0.5 * self.timebase.period
+        return self.cfg.duration - 0.5 * self.timebase.period / self.T
 
     @property
     def done(self) -> bool:
@@ -257,7 +262,7 @@ class ControlLoop:
         """States a backlog held, overtaken by the newest: `skipped` counts those of the run,
         run time 0 up to its end (with the states controlled, every state the run was sent)."""
         end, run_time = self.end, self.timebase.run_time
-        run = sum(1 for us in stamps if 0.0 <= run_time(us) < end)
+        run = sum(1 for us in stamps if 0.0 <= run_time(us) / self.T < end)
         if run:
             self.refused["skipped"] += run
 
@@ -287,7 +292,7 @@ class ControlLoop:
         self.intake.last_us = -1
         self.intake.candidate = None
         self._last_command = None
-        self.core.resync(self.timebase.period)
+        self.core.resync(self.timebase.period / self.T)
         self.supervisor.disarmed_at = None  # a rebooted vehicle is disarmed: the restart explains it
         self._rearm_reason = "the restarted vehicle"
 
@@ -295,7 +300,7 @@ class ControlLoop:
         if self.timebase.started and len(msg.outputs) > m.RUDDER_BOW and \
                 sanity.finite(msg.time_s, *msg.outputs[:2]):
             fs = self.act.full_scale  # the actual rudders, as the vehicle reports them (link.signals)
-            self.recorder.scalars(self.timebase.run_time(round(msg.time_s * 1e6)),
+            self.recorder.scalars(self.timebase.run_time(round(msg.time_s * 1e6)) / self.T,
                                   {sig.ALPHA_S: m.from_normalized(msg.outputs[m.RUDDER_STERN], fs),
                                    sig.ALPHA_B: m.from_normalized(msg.outputs[m.RUDDER_BOW], fs)})
 
@@ -308,15 +313,18 @@ class ControlLoop:
     def _on_state(self, state: State, arrived: float) -> None:
         if self.timebase.take(state.stamp_us):
             self.resyncs += 1
-            self.core.resync(self.timebase.period)  # back after a gap: no law integrates across it
+            self.core.resync(self.timebase.period / self.T)  # back after a gap: no law integrates across it
             log.info("telemetry gap of %.3f s of vehicle time; time base re-synchronised",
                      (state.stamp_us - self.intake.last_us) * 1e-6)
         self.intake.last_us = state.stamp_us
-        t = self.timebase.run_time(state.stamp_us)
+        t = self.timebase.run_time(state.stamp_us) / self.T
         self.t = t
         if self.done:
             return
         meas = state.measurement(t)
+        north = state.north
+        if self.scale is not NONDIMENSIONAL:
+            meas, north = to_model(meas, self.scale), north / self.scale.length
         alpha_s, alpha_b = self.core.step(meas)
         if not (math.isfinite(alpha_s) and math.isfinite(alpha_b)):
             self.refused["controller_nonfinite"] += 1
@@ -325,7 +333,7 @@ class ControlLoop:
             alpha_s = alpha_b = 0.0
         self._last_command = self.act.messages(state.stamp_us, alpha_s, alpha_b)
         self._send_all(self._last_command)
-        self.recorder.step(meas, state.north, (alpha_s, alpha_b), self.core.last,
+        self.recorder.step(meas, north, (alpha_s, alpha_b), self.core.last,
                            self.core.controller.terms(), arrived, self.clock.now(), self._link_figures)
 
     def _send_all(self, messages: tuple[m.Message, ...]) -> None:
@@ -377,7 +385,8 @@ class ControlLoop:
     # --- the run ------------------------------------------------------------------------
     def run(self) -> None:
         self.wait_for_vehicle()
-        preflight.check(self)  # a state, fast enough: else no arming
+        if self.cfg.preflight:
+            preflight.check(self)  # a state, fast enough: else no arming
         if not self.set_armed(True):
             raise ControlLostError("the vehicle did not accept the arm command")
         self.recorder.event(self.t, "armed")

@@ -29,7 +29,7 @@ from autopilot.timebase import TimeBase
 from link import messages as m
 from link import signals as sig
 from link.codec import PymavlinkCodec
-from link.description import RUDDER_PRESETS, WIRE_FULL_SCALE_RAD
+from link.description import NONDIMENSIONAL, RUDDER_PRESETS, WIRE_FULL_SCALE_RAD, Scale
 from link.process import EXIT_OK, OneLineParser, Stop, run_main
 from link.tlog import read_tlog
 
@@ -104,25 +104,29 @@ def controlled(log: Log) -> list[Sample]:
     return out
 
 
-def replay(log: Log, tel: object, reference: Reference | None, full_scale: float, dt: float = 1e-3) -> int:
-    """Log the samples into `tel` (autopilot.telemetry.Telemetry) as the live recorder does."""
+def replay(log: Log, tel: object, reference: Reference | None, full_scale: float, dt: float = 1e-3,
+           scale: Scale = NONDIMENSIONAL) -> int:
+    """Log the samples into `tel` (autopilot.telemetry.Telemetry) as the live recorder does, in
+    the model's units (lengths over L, times over L/U) as the live autopilot records them."""
     samples = controlled(log)
-    tb, psi_prev = TimeBase(dt), None
+    L, T = scale.length, scale.time
+    tb, psi_prev = TimeBase(dt * T), None
     for k, s in enumerate(samples):
         tb.take(s.stamp_us)
-        t = tb.run_time(s.stamp_us)
+        t = tb.run_time(s.stamp_us) / T
         psi = psi_prev = unwrap_yaw(s.psi, psi_prev)
-        values = {sig.Y: s.y, sig.PSI: psi}
+        y = s.y / L
+        values = {sig.Y: y, sig.PSI: psi}
         if reference is not None:
             ref = reference(t)
-            values.update({sig.Y_D: ref.y_d, sig.PSI_D: ref.psi_d, sig.E_Y: s.y - ref.y_d,
+            values.update({sig.Y_D: ref.y_d, sig.PSI_D: ref.psi_d, sig.E_Y: y - ref.y_d,
                            sig.E_PSI: psi - ref.psi_d})
         if s.command is not None:
             values[sig.ALPHA_S_CMD] = s.command[0] * full_scale
             values[sig.ALPHA_B_CMD] = s.command[1] * full_scale
         tel.scalars(t, values)  # type: ignore[attr-defined]
         if k % MAP_EVERY == 0:
-            tel.path_point(t, "map/actual", s.north, s.y)  # type: ignore[attr-defined]
+            tel.path_point(t, "map/actual", s.north / L, y)  # type: ignore[attr-defined]
     if not samples:
         return 0
     start = samples[0].stamp_us
@@ -130,10 +134,10 @@ def replay(log: Log, tel: object, reference: Reference | None, full_scale: float
         if len(outputs) > m.RUDDER_BOW and stamp >= start:
             actual = {sig.ALPHA_S: outputs[m.RUDDER_STERN] * full_scale,
                       sig.ALPHA_B: outputs[m.RUDDER_BOW] * full_scale}
-            tel.scalars(tb.run_time(stamp), actual)  # type: ignore[attr-defined]
+            tel.scalars(tb.run_time(stamp) / T, actual)  # type: ignore[attr-defined]
     for stamp, text, severity in log.texts:  # before the run: at its start
         level = "WARN" if severity <= m.MAV_SEVERITY_WARNING else "INFO"
-        tel.event(tb.run_time(stamp) if stamp >= start else 0.0, text, level)  # type: ignore[attr-defined]
+        tel.event(tb.run_time(stamp) / T if stamp >= start else 0.0, text, level)  # type: ignore[attr-defined]
     return len(samples)
 
 
@@ -146,6 +150,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--reference", choices=[*ReferenceName, "none"], default="paper",
                    help="the desired trajectory the errors are taken against (default: paper)")
     p.add_argument("--rudders", choices=list(RUDDER_PRESETS), help="rudder preset: its wire full scale")
+    p.add_argument("--vehicle-length", type=float, default=1.0, help="L, m (default: 1, the paper's)")
+    p.add_argument("--design-speed", type=float, default=1.0, help="U, m/s (default: 1)")
     p.add_argument("--full-scale", type=float,
                    help=f"rad of a normalized 1.0 (default: {WIRE_FULL_SCALE_RAD:g})")
     return p
@@ -165,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         reference = None if args.reference == "none" else REFERENCES[ReferenceName(args.reference)]
         out = args.out or args.tlog.with_suffix(".rrd")
         with Telemetry(out, spawn_viewer=args.viewer, recording_name=args.tlog.stem, segment_s=None) as tel:
-            n = replay(log, tel, reference, full_scale)
+            n = replay(log, tel, reference, full_scale, scale=Scale(args.vehicle_length, args.design_speed))
         print(f"auv-replay: {n} states of vehicle {log.vehicle[0]}/{log.vehicle[1]} "  # type: ignore[index]
               f"({len(log.commands)} stamped commands) -> {out}")
         return EXIT_OK

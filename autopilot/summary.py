@@ -49,6 +49,10 @@ def format_summary(s: dict[str, Any]) -> str:
         f"bow {bow['all']['peak']:.4g} rad (after the transient: "
         f"{stern['steady']['peak']:.4g}, {bow['steady']['peak']:.4g})",
     ]
+    units = s.get("units")
+    if units and (units["length_m"] != 1.0 or units["time_s"] != 1.0):
+        lines.append(f"units             the model's: a length is L = {units['length_m']:g} m, a time L/U = "
+                     f"{units['time_s']:.4g} s (so e_y is in L, times in L/U)")
     link = s.get("link")
     if link:
         lines.append("link              " + ", ".join(f"{k} {v}" for k, v in link.items()))

@@ -64,7 +64,8 @@ def main(argv: list[str] | None = None) -> int:
                                                 wait=settings.wait))
             gcs = tuple(links.enter_context(Endpoint(url, args.system, args.component, stop=stop))
                         for url in urls[1:])
-            vehicle = Vehicle(settings.vehicle, Plant(settings.plant), link, gcs_links=gcs)
+            vehicle = Vehicle(settings.vehicle, Plant(settings.plant), link, gcs_links=gcs,
+                              scale=settings.scale)
             try:
                 settle_heap()
                 vehicle.run()

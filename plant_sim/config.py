@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-from link.description import RUDDERS, Rudders
+from link.description import RUDDERS, SCALE, Rudders, Scale
 from link.endpoint import WAIT, WaitConfig
 from link.faults import FAULTS, FaultSpec, faults_from
 from link.options import Options, Section, Table, build
@@ -16,7 +16,7 @@ from plant_sim.vehicle import VehicleConfig
 
 VEHICLE = Section("vehicle", VehicleConfig)
 PLANT = Section("plant", PlantParams)
-OPTIONS = Options(VEHICLE, PLANT, RUDDERS, FAULTS, WAIT)
+OPTIONS = Options(VEHICLE, PLANT, RUDDERS, SCALE, FAULTS, WAIT)
 
 
 @dataclass(frozen=True, slots=True)
@@ -27,14 +27,23 @@ class Settings:
     plant: PlantParams
     faults: FaultSpec | None
     wait: WaitConfig
+    scale: Scale = field(default_factory=Scale)
 
     @classmethod
     def from_tables(cls, tables: Mapping[str, Table]) -> Settings:
         return cls(build(VehicleConfig, tables.get("vehicle"), "vehicle"), plant_params(tables),
-                   faults_from(tables.get("faults")), build(WaitConfig, tables.get("wait"), "wait"))
+                   faults_from(tables.get("faults")), build(WaitConfig, tables.get("wait"), "wait"),
+                   build(Scale, tables.get("scale"), "scale"))
 
 
 def plant_params(tables: Mapping[str, Table]) -> PlantParams:
-    """The plant of the `plant` and `rudders` tables."""
+    """The plant of the `plant` and `rudders` tables, in the model's units: the rudders' rate
+    (rad/s) and lag (s) are the vehicle's, in SI, and become rad per model s and model s by the
+    `scale` table's L / U (link.description.Scale); angles are the same in both."""
     rudders = build(Rudders, tables.get("rudders"), "rudders")
+    T = build(Scale, tables.get("scale"), "scale").time
+    if T != 1.0:
+        rudders = dataclasses.replace(
+            rudders, rate_limit=None if rudders.rate_limit is None else rudders.rate_limit * T,
+            time_constant=None if rudders.time_constant is None else rudders.time_constant / T)
     return dataclasses.replace(build(PlantParams, tables.get("plant"), "plant"), rudders=rudders)

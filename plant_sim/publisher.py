@@ -19,6 +19,7 @@ import numpy as np
 
 from link import messages as m
 from link import signals as sig
+from link.description import NONDIMENSIONAL, Scale
 from link.endpoint import Endpoint
 from link.watch import Periodic
 from plant_sim.plant import PlantState
@@ -79,7 +80,7 @@ SERVO_OUTPUT_RAW, ACTUATOR_OUTPUT_STATUS, GPS_RAW_INT, HOME_POSITION = 36, 375, 
 HEARTBEAT, SYS_STATUS, AUTOPILOT_VERSION = 0, 1, 148
 SECONDARY = (ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, SERVO_OUTPUT_RAW, ACTUATOR_OUTPUT_STATUS)
 GCS_RATES_HZ = {ATTITUDE: 10.0, LOCAL_POSITION_NED: 10.0, GLOBAL_POSITION_INT: 5.0, SERVO_OUTPUT_RAW: 5.0,
-                GPS_RAW_INT: 1.0, HOME_POSITION: 0.5}  # a ground station's link (model-time Hz)
+                GPS_RAW_INT: 1.0, HOME_POSITION: 0.5}  # a ground station's link (Hz of vehicle time)
 
 
 class Out:
@@ -101,8 +102,9 @@ class Publisher:
 
     def __init__(self, link: Endpoint, *, telemetry: TelemetryKind | str, depth: float,
                  datum: tuple[float, float, float], secondary_every: int, full_scale: float,
-                 boot_s: float = 0.0) -> None:
+                 boot_s: float = 0.0, scale: Scale = NONDIMENSIONAL) -> None:
         self.link, self.telemetry, self.depth, self.datum = link, TelemetryKind(telemetry), depth, datum
+        self.scale = scale  # the plant's units are the model's; the wire's are SI (wire())
         self.secondary_every, self.full_scale, self.boot_s = secondary_every, full_scale, boot_s
         self.trace = Trace()
         self.builders: dict[int, Callable[[PlantState], m.Message]] = {
@@ -148,7 +150,16 @@ class Publisher:
 
     def stamp_us(self, model_t: float) -> int:
         """The wire stamp (time_usec) of the state at model time `model_t`."""
-        return round((self.boot_s + model_t) * 1e6)
+        return round((self.boot_s + model_t * self.scale.time) * 1e6)
+
+    def wire(self, s: PlantState) -> PlantState:
+        """A state in the model's units (link.description.Scale) as the wire carries it, SI."""
+        sc = self.scale
+        if sc is NONDIMENSIONAL:
+            return s
+        L, U, T = sc.length, sc.speed, sc.time
+        return s._replace(t=s.t * T, x_n=s.x_n * L, y_e=s.y_e * L, u_g=s.u_g * U, v_g=s.v_g * U,
+                          r=s.r * sc.rate, v=s.v * U, vc_n=s.vc_n * U, vc_e=s.vc_e * U)
 
     def say(self, severity: int, text: str) -> None:
         """STATUSTEXT, to every link: a ground station and the controller both hear it."""
@@ -160,19 +171,21 @@ class Publisher:
         (link or self.link).send(m.CommandAck(command, result, rx.system, rx.component))
 
     def odometry(self, s: PlantState) -> None:
-        self.link.send(odometry_of(s, self.depth, self.boot_s))
+        self.link.send(odometry_of(self.wire(s), self.depth, self.boot_s))
 
     def step(self, s: PlantState, k: int) -> None:
-        """The state after step k, to each link whose turn it is."""
+        """The state after step k, to each link whose turn it is (the trace keeps model units)."""
+        w = self.wire(s)
         for link, due in self._due:
             for every, build in due:
                 if k % every == 0:
-                    link.send(build(s))
+                    link.send(build(w))
         self.trace.add(s)
 
     def build(self, msg_id: int, s: PlantState) -> m.Message | None:
+        """Message `msg_id` of the state `s` (model units)."""
         b = self.builders.get(msg_id)
-        return b(s) if b is not None else None
+        return b(self.wire(s)) if b is not None else None
 
     def _velocity_ne(self, s: PlantState) -> tuple[float, float]:
         c, sn = math.cos(s.psi), math.sin(s.psi)

@@ -37,6 +37,7 @@ import numpy as np
 
 from link import messages as m
 from link.clock import WALL, Clock
+from link.description import NONDIMENSIONAL, Scale
 from link.endpoint import Endpoint
 from link.files import write_json
 from link.options import opt
@@ -100,7 +101,7 @@ class VehicleConfig:
     gcs_timeout: float | None = opt(None, "px4: ground-station silence before its warning (10)", "wall s")
     gcs_system: int = opt(255, "system id of the ground station (arms, sets modes; ArduPilot's SYSID_MYGCS)")
     telemetry: TelemetryKind = opt(TelemetryKind.ODOMETRY, "the telemetry messages sent every step")
-    telemetry_rate: float = opt(50.0, "rate of the secondary messages", "Hz of model time")
+    telemetry_rate: float = opt(50.0, "rate of the secondary messages", "Hz of vehicle time")
     datum_lat: float = opt(47.0, "latitude of the local origin", "deg")
     datum_lon: float = opt(8.0, "longitude of the local origin", "deg")
     datum_alt: float = opt(0.0, "MSL altitude of the surface", "m")
@@ -169,8 +170,9 @@ def rudders_from_controls(controls: tuple[float, ...], full_scale: float) -> tup
 
 class Vehicle:
     def __init__(self, cfg: VehicleConfig, plant: Plant, endpoint: Endpoint, clock: Clock = WALL,
-                 gcs_links: tuple[Endpoint, ...] = ()) -> None:
+                 gcs_links: tuple[Endpoint, ...] = (), scale: Scale = NONDIMENSIONAL) -> None:
         self.cfg, self.plant, self.link, self.clock = cfg, plant, endpoint, clock
+        self.scale = scale  # model units <-> the wire's SI (link.description.Scale)
         self.links = [endpoint, *gcs_links]  # the first is the controller's (offboard) link
         self.gcs_links = gcs_links
         self.flavor = flavor = cfg.the_flavor
@@ -179,7 +181,7 @@ class Vehicle:
         self.publisher = Publisher(endpoint, telemetry=cfg.the_telemetry, depth=cfg.depth,
                                    datum=(cfg.datum_lat, cfg.datum_lon, cfg.datum_alt),
                                    secondary_every=self._every(cfg.telemetry_rate),
-                                   full_scale=self.full_scale, boot_s=cfg.boot_time)
+                                   full_scale=self.full_scale, boot_s=cfg.boot_time, scale=scale)
         for link in gcs_links:
             self.publisher.add_link(link, {msg: self._every(hz) for msg, hz in GCS_RATES_HZ.items()})
             endpoint.wake_with(link)  # type: ignore[arg-type]
@@ -211,20 +213,25 @@ class Vehicle:
         # published (set by _publish, read for every command)
         self.boot_us = self.publisher.stamp_us(0.0)
         self.newest_us = self.publisher.stamp_us(plant.t)
-        self.station = Station(flavor, self.publisher, endpoint.codec.system, plant.params.dt,
+        self.station = Station(flavor, self.publisher, endpoint.codec.system, plant.params.dt * scale.time,
                                lambda: self.plant.state(accelerations=False), self._sys_status)
         self.params = ParamServer(vehicle_parameters(self), flavor.bytewise_params, self.publisher.say)
         self._commands = {
             m.MAV_CMD_COMPONENT_ARM_DISARM: self._on_arm, m.MAV_CMD_DO_SET_MODE: self._on_do_set_mode,
             m.MAV_CMD_DO_SET_ACTUATOR: self._on_set_actuator, m.MAV_CMD_DO_SET_SERVO: self._on_set_servo}
 
+    @property
+    def wire_dt(self) -> float:
+        """s of vehicle time a step (the model's dt times L/U)."""
+        return self.plant.params.dt * self.scale.time
+
     def _every(self, hz: float) -> int:
-        """Steps between messages sent at `hz` of model time."""
-        return max(1, round(1.0 / (hz * self.plant.params.dt)))
+        """Steps between messages sent at `hz` of vehicle time."""
+        return max(1, round(1.0 / (hz * self.wire_dt)))
 
     @property
     def telemetry_rate(self) -> float:
-        return 1.0 / (self.publisher.secondary_every * self.plant.params.dt)
+        return 1.0 / (self.publisher.secondary_every * self.wire_dt)
 
     def set_telemetry_rate(self, hz: float) -> None:
         every = self._every(hz)
@@ -511,11 +518,6 @@ class Vehicle:
         if self.report.due(now):
             self.gate.collect_link_refusals(now)
         self.publisher.housekeeping(now, heartbeat=self._heartbeat, status=self._sys_status)
-        if self.cfg.mode is Mode.LOCKSTEP and not self.armed and self.waiting.due(now):
-            # Waiting: the state every WAITING_STATE_S, so a controller sees where (and when) we
-            # are, and that our time stands still (a lockstep vehicle waiting, not a slow one:
-            # autopilot.preflight); a restarted vehicle shows its boot time going backwards.
-            self._say_state_again()
 
     def _heartbeat(self) -> m.Heartbeat:
         status = m.MAV_STATE_CRITICAL if self.failsafe or self.guard.tripped else (
@@ -549,7 +551,12 @@ class Vehicle:
                 raise PeerLostError(f"no controller armed the vehicle within {self.cfg.wait_timeout:g} s "
                                     f"(listening via {self.link.url}, controller "
                                     f"{self.gate.controller[0]}/{self.gate.controller[1]})")
-            self._pump(min(left, 0.2))
+            self._pump(min(left, WAITING_STATE_S))
+            if not self.armed and self.cfg.mode is Mode.LOCKSTEP and self.waiting.due(self.clock.now()):
+                # Waiting: the state every WAITING_STATE_S, so a controller sees where (and when)
+                # we are, and that our time stands still (a lockstep vehicle waiting, not a slow
+                # one: autopilot.preflight); a restarted vehicle shows its boot time going back.
+                self._say_state_again()
 
     def await_command(self) -> tuple[float, float] | None:
         """Lockstep: the command for the current step, or None if disarmed meanwhile."""
@@ -597,7 +604,7 @@ class Vehicle:
             self._pump(min(0.05, max(resend - now, 0.0)))
 
     def run_realtime(self) -> None:
-        period = self.plant.params.dt / self.cfg.speed  # wall s a step
+        period = self.wire_dt / self.cfg.speed  # wall s a step
         start = self.clock.now()
         self._publish()
         while not self._done():
@@ -709,7 +716,7 @@ class Vehicle:
             "failsafe_timeout_s": self.guard.timeout,
             "flavor": self.flavor.name, "mode": self.mode,
             "params_refused": self.params.refused,
-            "step_wall_s": self.plant.params.dt / self.cfg.speed,
+            "step_wall_s": self.wire_dt / self.cfg.speed,
             "clock_reanchors": self.reanchors,
             "diverged": self.diverged,
             "nonfinite_state_values": int(np.count_nonzero(~np.isfinite(data))),

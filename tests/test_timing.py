@@ -136,8 +136,11 @@ def vehicle(clock: SimClock, link: SimEndpoint, **cfg: object) -> Vehicle:
 
 
 def control_loop(clock: SimClock, link: SimEndpoint, **cfg: object) -> ControlLoop:
+    """The autopilot's loop, arming at the vehicle's first heartbeat: the pre-flight check (its
+    own tests: tests/test_preflight.py) is off, so that each answer here is the logic's alone."""
     core = AutopilotCore(FeedbackLinearization(PAPER, 5.0), PAPER_REFERENCE, DT)
-    return ControlLoop(LoopConfig(**cfg), core, Actuation(), link, Telemetry(None), clock)
+    return ControlLoop(LoopConfig(**{"preflight": False, **cfg}), core, Actuation(), link, Telemetry(None),
+                       clock)
 
 
 def texts(link: SimEndpoint, start: str) -> list[float]:
