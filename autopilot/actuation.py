@@ -13,7 +13,7 @@
   SYSID_MYGCS).
 
 PWM maps trim +/- (max - trim, trim - min) to +/- full scale, 1500 +/- 400 us by default (the
-convention SERVO_OUTPUT_RAW uses here), reversible per channel. A PWM microsecond is
+convention SERVO_OUTPUT_RAW uses here), with min, trim, max and reversal per rudder. A PWM microsecond is
 full_scale / 400 rad: 2.5 rad at the paper preset's 1000 rad, 0.001 rad at the realistic
 0.4 rad; a profile whose resolution is coarser than `max_resolution` is refused.
 
@@ -72,10 +72,13 @@ class ActuatorConfig:
     actuator: Profile = opt(Profile.TARGET, "how rudder commands go on the wire (autopilot.actuation)")
     stern_channel: int = opt(1, "the stern rudder's actuator index (1-6), servo or RC channel (1-based)")
     bow_channel: int = opt(2, "the bow rudder's actuator index, servo or RC channel")
-    pwm_min: int = opt(1100, "PWM at -full scale", "us")
-    pwm_trim: int = opt(1500, "PWM at neutral", "us")
-    pwm_max: int = opt(1900, "PWM at +full scale", "us")
+    stern_pwm_min: int = opt(1100, "the stern rudder's PWM at -full scale", "us")
+    stern_pwm_trim: int = opt(1500, "its PWM at neutral", "us")
+    stern_pwm_max: int = opt(1900, "its PWM at +full scale", "us")
     stern_reversed: bool = opt(False, "the stern rudder's PWM reversed")
+    bow_pwm_min: int = opt(1100, "the bow rudder's PWM at -full scale", "us")
+    bow_pwm_trim: int = opt(1500, "its PWM at neutral", "us")
+    bow_pwm_max: int = opt(1900, "its PWM at +full scale", "us")
     bow_reversed: bool = opt(False, "the bow rudder's PWM reversed")
     max_resolution: float = opt(0.01, "the coarsest rudder step a profile may have", "rad")
 
@@ -93,17 +96,25 @@ class ActuatorConfig:
         if self.stern_channel == self.bow_channel:
             raise OptionError(f"the stern and bow rudders are both on channel {self.stern_channel}")
         lo, hi = PWM_BOUNDS_US
-        if not lo <= self.pwm_min < self.pwm_trim < self.pwm_max <= hi:
-            raise OptionError(f"PWM must satisfy {lo} <= min < trim < max <= {hi} us, got min "
-                              f"{self.pwm_min}, trim {self.pwm_trim}, max {self.pwm_max}")
+        for rudder in ("stern", "bow"):
+            low, trim, high = self.pwm(rudder)
+            if not lo <= low < trim < high <= hi:
+                raise OptionError(f"the {rudder} rudder's PWM must satisfy {lo} <= min < trim < max <= "
+                                  f"{hi} us, got min {low}, trim {trim}, max {high}")
         if not (math.isfinite(self.max_resolution) and self.max_resolution > 0):
             raise OptionError(f"--max-resolution must be positive, got {self.max_resolution}")
 
+    def pwm(self, rudder: str) -> tuple[int, int, int]:
+        """(min, trim, max) us of the `rudder` ("stern" or "bow")."""
+        return (getattr(self, f"{rudder}_pwm_min"), getattr(self, f"{rudder}_pwm_trim"),
+                getattr(self, f"{rudder}_pwm_max"))
+
     def resolution(self, full_scale: float) -> float:
-        """rad: the smallest rudder step this profile can command."""
+        """rad: the smallest rudder step this profile can command (the coarser rudder's)."""
         if not self.actuator.pwm:
             return full_scale * FLOAT32_RESOLUTION
-        return full_scale / min(self.pwm_max - self.pwm_trim, self.pwm_trim - self.pwm_min)
+        spans = [min(high - trim, trim - low) for low, trim, high in (self.pwm("stern"), self.pwm("bow"))]
+        return full_scale / min(spans)
 
     def check(self, full_scale: float) -> None:
         """Refuse a profile too coarse for the rudders' range (a PWM us is full_scale / 400 rad)."""
@@ -142,7 +153,7 @@ class Actuation:
             params[cfg.stern_channel - 1] = max(-1.0, min(1.0, cs))
             params[cfg.bow_channel - 1] = max(-1.0, min(1.0, cb))
             return (self._long(m.MAV_CMD_DO_SET_ACTUATOR, params),)
-        ps, pb = self.pwm(cs, cfg.stern_reversed), self.pwm(cb, cfg.bow_reversed)
+        ps, pb = self.to_pwm(cs, "stern"), self.to_pwm(cb, "bow")
         if profile is Profile.DO_SET_SERVO:
             return (self._long(m.MAV_CMD_DO_SET_SERVO, [cfg.stern_channel, ps, 0, 0, 0, 0, 0]),
                     self._long(m.MAV_CMD_DO_SET_SERVO, [cfg.bow_channel, pb, 0, 0, 0, 0, 0]))
@@ -150,12 +161,14 @@ class Actuation:
         channels[cfg.stern_channel - 1], channels[cfg.bow_channel - 1] = ps, pb
         return (m.RcOverride(tuple(channels), self.target_system, self.target_component),)
 
-    def pwm(self, control: float, reversed_: bool) -> int:
-        """A normalized control (clipped to -1..1) to PWM us: trim, then towards max or min."""
-        cfg = self.cfg
-        c = max(-1.0, min(1.0, -control if reversed_ else control))
-        span = cfg.pwm_max - cfg.pwm_trim if c >= 0 else cfg.pwm_trim - cfg.pwm_min
-        return round(cfg.pwm_trim + c * span)
+    def to_pwm(self, control: float, rudder: str) -> int:
+        """A normalized control (clipped to -1..1) to the rudder's PWM us: trim, then towards its
+        max or min (reversed: the other way)."""
+        low, trim, high = self.cfg.pwm(rudder)
+        c = max(-1.0, min(1.0, control))
+        if getattr(self.cfg, f"{rudder}_reversed"):
+            c = -c
+        return round(trim + c * (high - trim if c >= 0 else trim - low))
 
     def _long(self, command: int, params: list[float]) -> m.CommandLong:
         return m.CommandLong(command, tuple(float(x) for x in params),  # type: ignore[arg-type]

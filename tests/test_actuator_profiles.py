@@ -51,7 +51,7 @@ def test_do_set_servo_sends_one_command_per_rudder_in_pwm():
 
 
 def test_rc_override_ignores_every_channel_but_the_rudders():
-    rc = act("rc-override", stern_channel=3, bow_channel=1, pwm_min=1000, pwm_max=1800)
+    rc = act("rc-override", stern_channel=3, bow_channel=1, stern_pwm_min=1000, bow_pwm_max=1800)
     (msg,) = rc.messages(0, -0.4, 0.2)
     assert msg.channels[2] == 1000 and msg.channels[0] == 1650  # -1: min; +0.5: trim + 0.5 x 300
     assert [c for i, c in enumerate(msg.channels) if i not in (0, 2)] == [0xFFFF] * 16
@@ -61,8 +61,8 @@ def test_rc_override_ignores_every_channel_but_the_rudders():
     ({"actuator": "do-set-actuator", "stern_channel": 7}, "--stern-channel 7: do-set-actuator has channels"),
     ({"actuator": "rc-override", "stern_channel": 2, "bow_channel": 2}, "both on channel 2"),
     ({"actuator": "target", "bow_channel": 3}, "its channels are fixed"),
-    ({"actuator": "do-set-servo", "pwm_trim": 1950}, "min < trim < max"),
-    ({"actuator": "do-set-servo", "pwm_min": 500}, "800 <= min"),
+    ({"actuator": "do-set-servo", "bow_pwm_trim": 1950}, "the bow rudder's PWM must satisfy"),
+    ({"actuator": "do-set-servo", "stern_pwm_min": 500}, "the stern rudder's PWM must satisfy 800 <= min"),
 ])
 def test_bad_channels_and_pwm_settings_are_refused(cfg, problem):
     with pytest.raises(OptionError, match=problem):
