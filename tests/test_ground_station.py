@@ -5,8 +5,9 @@ controls), the second to this test, a generic ground station written with pymavl
 mavutil connection (255/190). While the autopilot tracks, the ground station lists the
 parameters and sets one (and is refused a bad value), gets AUTOPILOT_VERSION, is told
 UNSUPPORTED for a command the vehicle does not implement, changes a message's rate and
-measures it in vehicle time, sets the mode the vehicle is in and arms it (already armed:
-accepted). The controller's tracking is judged by the same bounds as tests/test_time_bases.py.
+measures it in vehicle time, changes the mode (SET_MODE HOLD and back to OFFBOARD, at the start)
+and arms it (already armed: accepted). The controller's tracking is judged by the same bounds
+as tests/test_time_bases.py.
 """
 
 from __future__ import annotations
@@ -88,7 +89,13 @@ def test_a_ground_station_on_a_second_link_while_the_autopilot_controls(pair):
         beat = gcs.recv(["HEARTBEAT"], lambda h: h.get_srcSystem() == 1)
         gcs.beat()
         assert beat.autopilot == mavutil.mavlink.MAV_AUTOPILOT_GENERIC and beat.type == 12  # submarine
-
+        # A mode change and back at once: HOLD (rudders neutral), then OFFBOARD, each said by the
+        # vehicle in STATUSTEXT as it takes it; at its first heartbeat, so within the run's first
+        # 2 s (the transient the steady metrics leave out) if the autopilot controls already.
+        for mode in ("HOLD", "OFFBOARD"):
+            gcs.conn.mav.set_mode_send(1, mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                                       GENERIC.modes[mode])
+            gcs.recv(["STATUSTEXT"], lambda t, name=mode: t.text == f"mode {name}")
         params = _parameters(gcs)
         assert set(GENERIC.names.values()) <= set(params) and params["AUV_FS_TIMEOUT"] == 0.5
         assert _set(gcs, "AUV_FS_TIMEOUT", 0.75) == 0.75
