@@ -32,6 +32,7 @@ class Param:
     get: Callable[[], float]
     set: Callable[[float], None]
     doc: str = ""
+    check: Callable[[float], str | None] | None = None  # a rule across parameters, beyond the range
 
     def problem(self, value: float) -> str | None:
         """Why `value` cannot be set, or None."""
@@ -41,7 +42,8 @@ class Param:
             return f"{self.name}: {value} is not an integer"
         if not self.lo <= value <= self.hi:
             return f"{self.name}: {value:g} outside {self.lo:g}..{self.hi:g}"
-        return None
+        why = self.check(value) if self.check is not None else None
+        return f"{self.name}: {why}" if why else None
 
 
 def encode(value: float, ptype: int, bytewise: bool) -> float:

@@ -168,6 +168,27 @@ def rudders_from_controls(controls: tuple[float, ...], full_scale: float) -> tup
     return (alpha_s, alpha_b)
 
 
+@dataclass(slots=True)
+class Servo:
+    """A rudder's servo output as ArduPilot calibrates it (SERVOn_MIN, _TRIM, _MAX, _REVERSED):
+    trim is neutral, min and max full scale either way."""
+
+    min: int = 1100
+    trim: int = 1500
+    max: int = 1900
+    reversed: bool = False
+
+    def normalized(self, pwm: float) -> float:
+        c = (pwm - self.trim) / ((self.max - self.trim) if pwm >= self.trim else (self.trim - self.min))
+        return -c if self.reversed else c
+
+    def problem(self, **change: float) -> str | None:
+        low, trim, high = (change.get(k, getattr(self, k)) for k in ("min", "trim", "max"))
+        if not PWM_MIN <= low < trim < high <= PWM_MAX:
+            return f"{PWM_MIN} <= min < trim < max <= {PWM_MAX} us wanted, got {low:g}, {trim:g}, {high:g}"
+        return None
+
+
 class Vehicle:
     def __init__(self, cfg: VehicleConfig, plant: Plant, endpoint: Endpoint, clock: Clock = WALL,
                  gcs_links: tuple[Endpoint, ...] = (), scale: Scale = NONDIMENSIONAL) -> None:
@@ -193,6 +214,7 @@ class Vehicle:
         self.command_stamp = -1  # realtime: time_usec of the last applied command
         self.rc: tuple[tuple[float, float], float] | None = None  # RC override: rudders, wall time until
         self.rc_timeout = RC_OVERRIDE_TIME_S
+        self.servos = (Servo(), Servo())  # stern (servo and RC channel 1), bow (2)
         self.awaited: int | None = None  # lockstep: the stamp whose command we wait for
         self.arrived: tuple[float, float] | None = None
         now = clock.now()
@@ -400,7 +422,7 @@ class Vehicle:
             self.gate.refuse("bad_command", now, rx)
             return m.MAV_RESULT_DENIED
         controls = [m.to_normalized(x, self.full_scale) for x in self.command]
-        controls[int(servo) - 1] = m.from_pwm(pwm)
+        controls[int(servo) - 1] = self.servos[int(servo) - 1].normalized(pwm)
         alpha = tuple(m.from_normalized(c, self.full_scale) for c in controls)
         return self._apply_unstamped(alpha, tuple(controls), now)  # type: ignore[arg-type]
 
@@ -423,7 +445,7 @@ class Vehicle:
                 if not PWM_MIN <= ch <= PWM_MAX:
                     self.gate.refuse("bad_command", now, rx)
                     return
-                alpha[i] = m.from_normalized(m.from_pwm(ch), self.full_scale) or 0.0
+                alpha[i] = m.from_normalized(self.servos[i].normalized(ch), self.full_scale) or 0.0
         self.rc = ((alpha[0], alpha[1]), now + self.rc_timeout)
         self.accepted_targets += 1
 
@@ -767,8 +789,25 @@ def vehicle_parameters(v: Vehicle) -> list[Param]:
                             "0 off, 1 warn, 2 disarm, 3 ALT_HOLD, 4 SURFACE"))
         params.append(Param("RC_OVERRIDE_TIME", real, 0.0, 120.0, lambda: v.rc_timeout,
                             lambda x: setattr(v, "rc_timeout", x), "s an RC override holds"))
+        params += servo_parameters(v)
     return params
 
 
 # ArduSub's FS_GCS_ENABLE values (ArduSub/Parameters.cpp): what the GCS failsafe does
 FS_GCS_ENABLE: tuple[Action | str | None, ...] = (None, Action.WARN, Action.DISARM, "ALT_HOLD", "SURFACE")
+
+
+def servo_parameters(v: Vehicle) -> list[Param]:
+    """ArduPilot's SERVOn_MIN/_TRIM/_MAX/_REVERSED for the rudders' servos 1 (stern) and 2 (bow);
+    a set that breaks min < trim < max is refused."""
+    out = []
+    for n, servo in enumerate(v.servos, start=1):
+        for key in ("min", "trim", "max"):
+            out.append(Param(f"SERVO{n}_{key.upper()}", m.MAV_PARAM_TYPE_INT32, PWM_MIN, PWM_MAX,
+                             lambda s=servo, k=key: getattr(s, k),
+                             lambda x, s=servo, k=key: setattr(s, k, int(x)), "us",
+                             lambda x, s=servo, k=key: s.problem(**{k: x})))
+        out.append(Param(f"SERVO{n}_REVERSED", m.MAV_PARAM_TYPE_INT32, 0, 1,
+                         lambda s=servo: float(s.reversed),
+                         lambda x, s=servo: setattr(s, "reversed", bool(x)), "0 or 1"))
+    return out

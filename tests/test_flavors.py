@@ -220,3 +220,19 @@ def test_unknown_commands_are_unsupported_from_anyone_and_known_ones_denied_for_
 def test_lockstep_is_refused_for_a_flavor_without_a_stamped_rudder_command():
     with pytest.raises(ParameterError, match="lockstep needs a stamped rudder command"):
         VehicleConfig(flavor="px4")
+
+
+def test_ardupilot_servo_calibration_is_a_parameter_and_maps_pwm():
+    """SERVO1_TRIM/MAX set by the ground station: DO_SET_SERVO 1650 is then +0.5 of full scale
+    (trim 1500, max 1800); a trim at or above max is refused and the servo left as it was."""
+    s = Scene("ardupilot", duration=1.0)
+    s.command(ARM, (1.0,), 0.0, gcs=True)
+    s.from_gcs(m.SetMode(1, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, ARDUPILOT.modes["GUIDED"]), 0.05)
+    s.from_gcs(m.ParamSet("SERVO1_MAX", 1800.0, m.MAV_PARAM_TYPE_INT32, 1, 1), 0.1)
+    s.from_gcs(m.ParamSet("SERVO1_TRIM", 1900.0, m.MAV_PARAM_TYPE_INT32, 1, 1), 0.15)  # >= max: refused
+    s.command(SET_SERVO, (1.0, 1650.0), 0.2)
+    s.vehicle.run()
+    assert (s.vehicle.servos[0].max, s.vehicle.servos[0].trim) == (1800, 1500)
+    rows = s.applied()
+    assert np.all(rows[rows[:, 0] > 0.2 - EPS, 1] == 0.5) and np.all(rows[rows[:, 0] < 0.2 - EPS, 1] == 0.0)
+    assert len(s.texts("refused SERVO1_TRIM: 800 <= min < trim < max")) == 1
