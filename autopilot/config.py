@@ -36,7 +36,7 @@ from autopilot.core import AutopilotCore
 from autopilot.estimation import AccelerationEstimator
 from autopilot.loop import LoopConfig
 from autopilot.reference import REFERENCES, ReferenceName
-from link.coefficients import PAPER, Coefficients
+from link.coefficients import PAPER, Coefficients, overridden
 from link.description import RUDDERS, SCALE, Rudders, Scale
 from link.endpoint import WAIT, WaitConfig
 from link.faults import FAULTS, FaultSpec, faults_from
@@ -86,6 +86,9 @@ class ControllerSettings:
     filter_form: FilterFormName = opt(FilterFormName.E_PLUS_PHI_EDOT, "Y = e + phi e' or e' + phi e")
     rule_base: RuleBase = opt(RuleBase.PAPER, "fuzzy gain rules (eq 46)")
     nominal_scale: float = opt(1.0, "the controller's model: the paper's hydrodynamic terms times this", "-")
+    model: Coefficients = opt(PAPER, "override a coefficient of the controller's model, e.g. --model-set "
+                                     "Y_v=-0.12 (repeatable; then times --nominal-scale)",
+                              flag="--model-set", table=overridden)
     accel_tau: float = opt(0.0, "low-pass of the acceleration estimate (0: backward difference)", "s")
     freeze_when_saturated: bool = opt(True, "hold adaptation while a command is scaled to the range")
 
@@ -112,7 +115,7 @@ class ControllerSettings:
                 PAPER_LAMBDA2 if self.lambda2 is None else self.lambda2)
 
     def nominal(self) -> Coefficients:
-        return PAPER if self.nominal_scale == 1.0 else PAPER.scaled(self.nominal_scale)
+        return self.model if self.nominal_scale == 1.0 else self.model.scaled(self.nominal_scale)
 
     @property
     def needs_accelerations(self) -> bool:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -113,3 +114,9 @@ class Coefficients:
 
 PAPER = Coefficients()
 """The paper's coefficient set (section IV-A, corrected)."""
+
+
+def overridden(overrides: Mapping[str, float]) -> Coefficients:
+    """The paper's coefficients with some replaced by name (ModelError names an unknown one):
+    the table behind `--set` (the plant) and `--model-set` (the controller's model)."""
+    return Coefficients.from_dict({**PAPER.as_dict(), **{k: float(v) for k, v in overrides.items()}})

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
 
-from link.coefficients import PAPER, Coefficients
+from link.coefficients import PAPER, Coefficients, overridden
 from link.description import ParameterError, Rudders
 from link.description import positive as _positive
 from link.options import DEG, opt
@@ -82,17 +81,12 @@ class Drift:
         return 1.0 + self.delta * min(t / self.ramp_time, 1.0)
 
 
-def _coefficients(overrides: Mapping[str, float]) -> Coefficients:
-    """The paper's coefficients with some replaced by name (ModelError names an unknown one)."""
-    return Coefficients.from_dict({**PAPER.as_dict(), **{k: float(v) for k, v in overrides.items()}})
-
-
 @dataclass(frozen=True, slots=True)
 class PlantParams:
     """Everything the simulator needs. Times in model seconds (t' = t U / L)."""
 
     coefficients: Coefficients = opt(PAPER, "override a true coefficient, e.g. --set m=0.04 (repeatable)",
-                                     flag="--set", table=_coefficients)
+                                     flag="--set", table=overridden)
     u: float = opt(1.0, "cruise speed (u' = 1)", "m/s", flag="--cruise-speed")
     dt: float = opt(1e-3, "control period", "model s")
     substeps: int = opt(1, "RK4 steps per control period")

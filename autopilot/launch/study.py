@@ -31,7 +31,7 @@ from autopilot.config import OPTIONS as AUTOPILOT
 from autopilot.config import ControllerSettings
 from autopilot.controllers.adaptive import AdaptiveComputedTorque, b_inv_det, nominal_parameters
 from autopilot.core import AutopilotCore
-from autopilot.launch import cosim
+from autopilot.launch import cosim, montecarlo
 from link import signals as sig
 from link.clock import WALL
 from link.description import RUDDERS, SCENARIOS, Scenario
@@ -227,6 +227,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--udp", action="store_true", help="run every case as two processes over UDP (slower)")
     p.add_argument("--out", type=Path, default=None, help="default: logs/study-<date-time>")
     p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--draws", type=int, default=0,
+                   help="Monte Carlo: this many paired draws of model error and current per scenario and "
+                        "case (autopilot.launch.montecarlo); 0: the named scenarios once (default)")
+    p.add_argument("--seed", type=int, default=1, help="the draws' seed (default: 1)")
+    p.add_argument("--spread", type=float, default=0.3,
+                   help="each model coefficient's factor is uniform in 1 +/- this (default: 0.3)")
     VEHICLE.add_to(p)  # over every scenario's own values (--dt is the study's, for both sides)
     return p
 
@@ -239,19 +245,30 @@ def selected(args: argparse.Namespace) -> list[tuple[Scenario, Case]]:
     return [(s, c) for s in scenarios for c in cases]
 
 
-def run_all(runs: list[tuple[Scenario, Case]], args: argparse.Namespace) -> list[dict[str, Any]]:
+def run_all(runs: list[tuple[Scenario, Case]], args: argparse.Namespace,
+            draws: list[montecarlo.Draw] | None = None) -> list[dict[str, Any]]:
+    """Every run, in the order given (per draw, when draws are given: each case on each draw)."""
     fn = evaluate_udp if args.udp else evaluate
     jobs = 1 if args.udp else max(1, args.jobs)  # a UDP run already occupies two processes
+    vehicle = VEHICLE.tables(args)
+    plan = [(s, c, None, vehicle) for s, c in runs] if draws is None else [
+        (s, Case(c.label, merge(c.control, d.control())), d.index, merge(vehicle, {"plant": d.plant()}))
+        for s, c in runs for d in draws]
     start, results = WALL.now(), []
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        vehicle = VEHICLE.tables(args)
-        futures = {pool.submit(fn, s, c, args.duration, args.dt, vehicle): (s, c) for s, c in runs}
-        for i, fut in enumerate(as_completed(futures), start=1):
-            results.append(fut.result())
-            s, c = futures[fut]
-            progress(i, len(runs), f"{s.name} / {c.label}", start)
-    order = {(s.name, c.label): i for i, (s, c) in enumerate(runs)}
-    return sorted(results, key=lambda r: order[(r["scenario"], r["case"])])
+        futures = {pool.submit(fn, s, c, args.duration, args.dt, v): (i, s, c, d)
+                   for i, (s, c, d, v) in enumerate(plan)}
+        for n, fut in enumerate(as_completed(futures), start=1):
+            i, s, c, d = futures[fut]
+            result = fut.result()
+            if d is not None:
+                result = {**{k: v for k, v in result.items() if k != "series"}, "draw": d, "order": i}
+            else:
+                result["order"] = i
+            results.append(result)
+            progress(n, len(plan), f"{s.name} / {c.label}" + ("" if d is None else f" / draw {d}"), start)
+    results.sort(key=lambda r: r.pop("order"))
+    return results
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -265,15 +282,21 @@ def main(argv: list[str] | None = None) -> int:
         out = args.out or Path("logs") / f"study-{time.strftime('%Y%m%d-%H%M%S')}"
         out.mkdir(parents=True, exist_ok=True)
         start = WALL.now()
-        results = run_all(runs, args)
+        draws = montecarlo.draws(args.draws, args.seed, args.spread) if args.draws else None
+        results = run_all(runs, args, draws)
         wall = WALL.now() - start
-        print(table(results))
-        plots = [] if args.no_plots or args.udp else plot(results, out)
+        mc = montecarlo.summarize(results) if draws else None
+        print(montecarlo.table(mc) if mc else table(results))
+        plots = [] if args.no_plots or args.udp or draws else plot(results, out)
         doc = {"duration_s": args.duration, "dt_s": args.dt, "steady_from_s": STEADY_FRACTION * args.duration,
                "bands": {"e_y_m": BAND_Y, "e_psi_rad": BAND_PSI}, "wall_s": wall,
                "transport": "udp" if args.udp else "in-process codec",
                "scenarios": {s.name: s.description for s in SCENARIOS.values()},
                "results": [{k: v for k, v in r.items() if k != "series"} for r in results]}
+        if mc is not None:
+            factors = [{"draw": d.index, "current_seed": d.current_seed, **d.factors} for d in draws or ()]
+            doc["monte_carlo"] = {"draws": args.draws, "seed": args.seed, "spread": args.spread,
+                                  "draw_factors": factors, **mc}
         (out / "study.json").write_text(json.dumps(doc, indent=1, default=float) + "\n")
         print(f"{len(results)} runs in {wall:.1f} s wall; outputs in {out} "
               f"(study.json{', ' + str(len(plots)) + ' PNG plots' if plots else ''})")
