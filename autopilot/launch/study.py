@@ -31,7 +31,7 @@ from autopilot.config import OPTIONS as AUTOPILOT
 from autopilot.config import ControllerSettings
 from autopilot.controllers.adaptive import AdaptiveComputedTorque, b_inv_det, nominal_parameters
 from autopilot.core import AutopilotCore
-from autopilot.launch import cosim, montecarlo
+from autopilot.launch import cosim, findings, montecarlo
 from link import signals as sig
 from link.clock import WALL
 from link.description import RUDDERS, SCENARIOS, Scenario
@@ -227,6 +227,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--udp", action="store_true", help="run every case as two processes over UDP (slower)")
     p.add_argument("--out", type=Path, default=None, help="default: logs/study-<date-time>")
     p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--findings", type=Path, metavar="STUDY_JSON",
+                   help="print the findings table of an earlier study's study.json (Markdown) and exit")
     p.add_argument("--draws", type=int, default=0,
                    help="Monte Carlo: this many paired draws of model error and current per scenario and "
                         "case (autopilot.launch.montecarlo); 0: the named scenarios once (default)")
@@ -275,6 +277,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
 
     def body(_stop: Stop) -> int:
+        if args.findings is not None:
+            try:
+                doc = json.loads(args.findings.read_text())
+            except json.JSONDecodeError as e:
+                raise ValueError(f"{args.findings} is not JSON: {e}") from None
+            print(findings.markdown(doc))
+            return EXIT_OK
         if not (math.isfinite(args.dt) and args.dt > 0 and math.isfinite(args.duration)
                 and args.duration >= 10 * args.dt):
             raise ValueError("--dt must be positive and --duration at least ten control periods")

@@ -1,0 +1,57 @@
+"""The README's findings tables, generated from a study's `study.json` (never typed by hand).
+
+    auv-compare --findings logs/study-<date-time>/study.json
+
+prints the Markdown table of every run (steady RMS of both errors, the rudders' peaks, the
+time saturated), and, when the study holds a Monte Carlo, its intervals and paired differences.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+def _g(x: float) -> str:
+    return f"{x:.2g}"
+
+
+def runs_table(doc: dict[str, Any]) -> str:
+    steady_from = doc["steady_from_s"]
+    lines = [f"Steady = RMS over {steady_from:g}-{doc['duration_s']:g} s of model time, "
+             f"dt = {doc['dt_s']:g} s.", "",
+             "| scenario | case | steady RMS e_y (m) | steady RMS e_psi (rad) | peak stern / bow (rad) "
+             "| saturated |", "|---|---|---|---|---|---|"]
+    for r in doc["results"]:
+        m = r["metrics"]
+        peaks = f"{m['alpha_s']['peak']:.4g} / {m['alpha_b']['peak']:.4g}"
+        lines.append(f"| {r['scenario']} | {r['case']} | {_g(m['e_y']['steady']['rms'])} | "
+                     f"{_g(m['e_psi']['steady']['rms'])} | {peaks} | {m['saturated_percent']:.1f} % |")
+    return "\n".join(lines)
+
+
+def monte_carlo_table(mc: dict[str, Any]) -> str:
+    lines = [f"{mc['draws']} paired draws (seed {mc['seed']}, model coefficients 1 +/- {mc['spread']:g}); "
+             f"mean [95 % interval]; paired against {mc['baseline']}.", "",
+             "| scenario | case | steady RMS e_y (m) | steady RMS e_psi (rad) | difference in e_y "
+             "| win rate |", "|---|---|---|---|---|---|"]
+    paired = {(p["scenario"], p["case"]): p for p in mc["paired"]}
+    for row in mc["cases"]:
+        cells = []
+        for key in ("e_y_steady_rms", "e_psi_steady_rms"):
+            c = row[key]
+            cells.append(f"{_g(c['mean'])} [{_g(c['ci95'][0])}, {_g(c['ci95'][1])}]")
+        p = paired.get((row["scenario"], row["case"]))
+        if p is None:
+            diff = win = "(baseline)"
+        else:
+            d = p["e_y_steady_rms"]
+            diff = f"{_g(d['mean'])} [{_g(d['ci95'][0])}, {_g(d['ci95'][1])}]"
+            win = f"{100 * d['win_rate']:.0f} %"
+        lines.append(f"| {row['scenario']} | {row['case']} | {cells[0]} | {cells[1]} | {diff} | {win} |")
+    return "\n".join(lines)
+
+
+def markdown(doc: dict[str, Any]) -> str:
+    if "monte_carlo" in doc:
+        return monte_carlo_table(doc["monte_carlo"])
+    return runs_table(doc)
