@@ -88,3 +88,18 @@ def series_windows(t: FloatArray, x: FloatArray, steady: npt.NDArray[np.bool_], 
     """{"all": figures, "steady": figures} of a series; `steady` a mask (steady_window)."""
     dt_steady = dt if np.ndim(dt) == 0 else np.asarray(dt)[steady]
     return {"all": figures(t, x, dt), "steady": figures(t[steady], x[steady], dt_steady)}
+
+
+def overshoot(e: FloatArray) -> dict[str, float]:
+    """The error's first swing past zero, as for a step response from e[0]: after the first
+    sample of the other sign, the largest excursion of that sign ("overshoot", >= 0, in the
+    error's unit) and as a fraction of |e[0]| (NaN when e[0] is 0); 0 if it never crosses."""
+    e = np.asarray(e, dtype=float)
+    if len(e) == 0 or not np.isfinite(e[0]) or e[0] == 0.0:
+        return {"overshoot": 0.0, "fraction": math.nan}
+    other = -np.sign(e[0]) * e  # positive where e has crossed to the other side
+    crossed = np.flatnonzero(other > 0)
+    if len(crossed) == 0:
+        return {"overshoot": 0.0, "fraction": 0.0}
+    worst = float(np.nanmax(other[crossed[0]:]))
+    return {"overshoot": worst, "fraction": worst / abs(float(e[0]))}

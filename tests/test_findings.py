@@ -43,7 +43,7 @@ def test_a_seeded_subset_of_the_study_reproduces_its_numbers(tmp_path):
             same = (math.isnan(w) and math.isnan(h)) or w == h or abs(h - w) <= max(1e-9 * abs(w), 1e-12)
             assert same, f"{e['scenario']} / {e['case']} {key}: {h!r}, was {w!r}"
             compared += 1
-    assert compared == 249  # 9 runs of 27 or 28 numbers (the adaptive laws add a parameter error)
+    assert compared == 303  # 9 runs of 33 or 34 numbers (the adaptive laws add a parameter error)
 
 
 def test_the_findings_table_comes_from_study_json(tmp_path):
@@ -59,3 +59,14 @@ def test_the_findings_table_comes_from_study_json(tmp_path):
     study.write_text("{not json")
     bad = run("autopilot.launch.study", "--findings", str(study), timeout=60)
     assert bad.returncode == 2 and "is not JSON" in one_line_error(bad.stderr, "auv-compare")
+
+
+def test_overshoot_is_the_first_swing_past_zero():
+    from autopilot.metrics import overshoot
+
+    assert overshoot([1.0, 0.5, -0.2, -0.3, 0.1, 0.0]) == {"overshoot": 0.3, "fraction": 0.3}
+    # the return to e[0]'s sign afterwards does not count
+    assert overshoot([-2.0, -1.0, 0.5, 1.0, -4.0]) == {"overshoot": 1.0, "fraction": 0.5}
+    assert overshoot([1.0, 0.5, 0.0]) == {"overshoot": 0.0, "fraction": 0.0}
+    zero = overshoot([0.0, 1.0])
+    assert zero["overshoot"] == 0.0 and math.isnan(zero["fraction"])

@@ -36,7 +36,7 @@ def assert_same_metrics(udp: dict, mem: dict) -> None:
             expected = mem[key][name]
             if isinstance(value, dict):
                 for k, v in value.items():
-                    assert v == pytest.approx(expected[k], rel=1e-9, abs=1e-12), (key, name, k)
+                    assert v == pytest.approx(expected[k], rel=1e-9, abs=1e-12, nan_ok=True), (key, name, k)
             else:
                 assert value == pytest.approx(expected, rel=1e-9, abs=1e-12, nan_ok=True), (key, name)
     assert udp["saturated_percent"] == mem["saturated_percent"]

@@ -80,10 +80,12 @@ def metrics_of(rec: cosim.Record, dt: float, limit: float,
     for name, band in ((sig.E_Y, BAND_Y), (sig.E_PSI, BAND_PSI)):
         e = np.array(getattr(rec, name))
         out[name] = {"all": metrics.window(t, e, dt), "steady": metrics.window(t[steady], e[steady], dt),
-                     "t_band": metrics.band_entry(t, e, band), "peak_steady": metrics.peak(e[steady])}
+                     "t_band": metrics.band_entry(t, e, band), "peak_steady": metrics.peak(e[steady]),
+                     "overshoot": metrics.overshoot(e)}
     for name, commanded in ((sig.ALPHA_S, sig.ALPHA_S_CMD), (sig.ALPHA_B, sig.ALPHA_B_CMD)):
         a = np.array(getattr(rec, name))
-        out[name] = {"peak": metrics.peak(a), "peak_steady": metrics.peak(a[steady]),
+        out[name] = {"peak": metrics.peak(a), "peak_startup": metrics.peak(a[~steady]),
+                     "peak_steady": metrics.peak(a[steady]),
                      "total_variation": float(np.sum(np.abs(np.diff(a)))),
                      "integral_sq": float(np.sum(a * a) * dt)}
         out[commanded] = {"peak": metrics.peak(np.array(getattr(rec, commanded)))}
@@ -97,6 +99,18 @@ def metrics_of(rec: cosim.Record, dt: float, limit: float,
         p_hat, p = np.array(rec.p_hat[-1]), np.array(p_true)
         out["param_error_final"] = float(np.linalg.norm(p_hat - p) / np.linalg.norm(p))
     return out
+
+
+def param_error_trajectory(rec: cosim.Record, plant: Any, dt: float, every_s: float = 1.0) -> dict[str, list]:
+    """|p_hat - p_true| / |p_true| every `every_s` of model time, p_true the plant's own at that
+    time (drift moves it): whether the estimates converge, not only where they end."""
+    stride = max(1, round(every_s / dt))
+    times, errors = [], []
+    for k in range(0, len(rec.p_hat), stride):
+        p = np.array(nominal_parameters(plant.true_coefficients(rec.t[k])))
+        times.append(float(rec.t[k]))
+        errors.append(float(np.linalg.norm(np.array(rec.p_hat[k]) - p) / np.linalg.norm(p)))
+    return {"t": times, "relative": errors}
 
 
 def adaptive_checks(rec: cosim.Record, core: AutopilotCore) -> dict[str, Any]:
@@ -123,6 +137,8 @@ def evaluate(scenario: Scenario, case: Case, duration: float, dt: float,
     p_true = nominal_parameters(plant.true_coefficients(plant.t))
     out = {"scenario": scenario.name, "case": case.label,
            "metrics": metrics_of(rec, dt, _limit(tables), p_true), **adaptive_checks(rec, core)}
+    if rec.p_hat:
+        out["metrics"]["param_error"] = param_error_trajectory(rec, plant, dt)
     stride = max(1, round(0.01 / dt))  # plots at 100 Hz of model time
     plotted = (sig.T, sig.E_Y, sig.E_PSI, sig.ALPHA_S, sig.ALPHA_B)
     out["series"] = {k: getattr(rec, k)[::stride] for k in plotted}
