@@ -92,7 +92,7 @@ class ControlLoop:
         self.cfg, self.core, self.act, self.link, self.clock = cfg, core, actuation, endpoint, clock
         # The wire is SI, the laws and run time the model's (link.description.Scale): vehicle
         # seconds are model seconds times T = L / U
-        self.scale, self.T = scale, scale.time
+        self.scale, self.T, self._scaled = scale, scale.time, not scale.unit
         self.intake = Intake()
         self.timebase = TimeBase(core.dt_nominal * self.T)  # on the vehicle's stamps
         self.supervisor = Supervisor(cfg.hold_timeout, cfg.telemetry_timeout, clock.now())
@@ -168,16 +168,16 @@ class ControlLoop:
             self.supervisor.released()
         cmd = m.CommandLong(m.MAV_CMD_COMPONENT_ARM_DISARM, (1.0 if arm else 0.0, 0, 0, 0, 0, 0, 0),
                             *self.vehicle)
-        result = self._until_acked(cmd, lambda r: r is not None)
+        result = self._until_acked(cmd)
         if arm and result == m.MAV_RESULT_ACCEPTED:
             self.supervisor.armed(self.clock.now())
         return result == m.MAV_RESULT_ACCEPTED
 
-    def _until_acked(self, cmd: m.CommandLong, done: Callable[[int | None], bool],
+    def _until_acked(self, cmd: m.CommandLong, retry_rejected: bool = False,
                      before: Callable[[], None] | None = None) -> int | None:
-        """`cmd` every ARM_RETRY_S (after `before()`) until its COMMAND_ACK's result is `done` or
-        ack_timeout passes; the last result (None: no answer). States meanwhile wait (deferred)."""
-        self._acks.pop(cmd.command, None)
+        """`cmd` every ARM_RETRY_S (after `before()`) until a COMMAND_ACK answers it (one saying
+        TEMPORARILY_REJECTED is retried if `retry_rejected`) or ack_timeout passes; the last
+        result (None: no answer). States meanwhile wait (deferred)."""
         deadline = self.clock.now() + self.cfg.ack_timeout
         while self.clock.now() < deadline:
             if before is not None:
@@ -188,7 +188,8 @@ class ControlLoop:
             while (now := self.clock.now()) < min(retry, deadline):
                 self._dispatch(self.link.receive(min(0.05, min(retry, deadline) - now)), control=False)
                 result = self._acks.get(cmd.command)
-                if result is not None and (done(result) or result != m.MAV_RESULT_TEMPORARILY_REJECTED):
+                rejected = result == m.MAV_RESULT_TEMPORARILY_REJECTED
+                if result is not None and not (retry_rejected and rejected):
                     return result
         return self._acks.get(cmd.command)
 
@@ -204,8 +205,7 @@ class ControlLoop:
         if self.vehicle_autopilot == m.MAV_AUTOPILOT_PX4:
             self._proof_of_life(PROOF_OF_LIFE_S)
         cmd = m.CommandLong(m.MAV_CMD_DO_SET_MODE, (*params, 0, 0, 0, 0), *self.vehicle)  # type: ignore[arg-type]
-        neutral = lambda: self._send_all(self.act.messages(max(self.intake.last_us, 0), 0.0, 0.0))  # noqa: E731
-        result = self._until_acked(cmd, lambda r: r == m.MAV_RESULT_ACCEPTED, before=neutral)
+        result = self._until_acked(cmd, retry_rejected=True, before=self._send_neutral)
         if result != m.MAV_RESULT_ACCEPTED:
             raise ControlLostError(f"the vehicle did not take mode {name} for --actuator "
                                    f"{self.act.cfg.actuator} (COMMAND_ACK result {result})")
@@ -216,7 +216,7 @@ class ControlLoop:
         """Neutral setpoints at 10 Hz for `seconds` (states meanwhile wait, deferred)."""
         end = self.clock.now() + seconds
         while (now := self.clock.now()) < end:
-            self._send_all(self.act.messages(max(self.intake.last_us, 0), 0.0, 0.0))
+            self._send_neutral()
             until = min(end, now + 0.1)
             while (now := self.clock.now()) < until:
                 self._dispatch(self.link.receive(until - now), control=False)
@@ -323,7 +323,7 @@ class ControlLoop:
             return
         meas = state.measurement(t)
         north = state.north
-        if self.scale is not NONDIMENSIONAL:
+        if self._scaled:
             meas, north = to_model(meas, self.scale), north / self.scale.length
         alpha_s, alpha_b = self.core.step(meas)
         if not (math.isfinite(alpha_s) and math.isfinite(alpha_b)):
@@ -340,6 +340,10 @@ class ControlLoop:
         for msg in messages:
             self.link.send(msg)
 
+    def _send_neutral(self) -> None:
+        """Neutral rudders, stamped with the last state controlled on (the profile's messages)."""
+        self._send_all(self.act.messages(max(self.intake.last_us, 0), 0.0, 0.0))
+
     def _link_figures(self) -> dict[str, float]:
         """For the recording's once-a-second link health (asked only then)."""
         refused = sum(v for k, v in self.refused.items() if "/" not in k)
@@ -354,7 +358,7 @@ class ControlLoop:
         if not holding:
             log.warning("no telemetry for %.3f s: rudders neutral until it returns", sup.hold_latencies[-1])
             self.recorder.event(self.t, "telemetry lost: commanding neutral rudders", "WARN")
-        self._send_all(self.act.messages(max(self.intake.last_us, 0), 0.0, 0.0))
+        self._send_neutral()
 
     def _check_disarm(self, now: float) -> None:
         if not self.supervisor.disarm_due(now):

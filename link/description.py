@@ -85,6 +85,11 @@ class Scale:
         positive("design speed", self.speed)
 
     @property
+    def unit(self) -> bool:
+        """The paper's vehicle (L = U = 1): model units are SI, nothing to scale."""
+        return self.length == 1.0 and self.speed == 1.0
+
+    @property
     def time(self) -> float:
         """SI seconds per model second, L / U."""
         return self.length / self.speed

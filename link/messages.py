@@ -370,7 +370,3 @@ def to_pwm(control: float) -> int:
     """Normalized control to servo PWM, 1500 +/- 400 us, as SERVO_OUTPUT_RAW reports it."""
     return round(1500 + 400 * max(-1.0, min(1.0, control)))
 
-
-def from_pwm(pwm_us: float) -> float:
-    """Servo PWM (us) to a normalized control, the inverse of to_pwm (not clipped)."""
-    return (pwm_us - 1500) / 400

@@ -155,7 +155,7 @@ class Publisher:
     def wire(self, s: PlantState) -> PlantState:
         """A state in the model's units (link.description.Scale) as the wire carries it, SI."""
         sc = self.scale
-        if sc is NONDIMENSIONAL:
+        if sc.unit:  # the paper's vehicle: every step, so no copy
             return s
         L, U, T = sc.length, sc.speed, sc.time
         return s._replace(t=s.t * T, x_n=s.x_n * L, y_e=s.y_e * L, u_g=s.u_g * U, v_g=s.v_g * U,

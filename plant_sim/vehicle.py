@@ -235,7 +235,7 @@ class Vehicle:
         # published (set by _publish, read for every command)
         self.boot_us = self.publisher.stamp_us(0.0)
         self.newest_us = self.publisher.stamp_us(plant.t)
-        self.station = Station(flavor, self.publisher, endpoint.codec.system, plant.params.dt * scale.time,
+        self.station = Station(flavor, self.publisher, endpoint.codec.system, self.wire_dt,
                                lambda: self.plant.state(accelerations=False), self._sys_status)
         self.params = ParamServer(vehicle_parameters(self), flavor.bytewise_params, self.publisher.say)
         self._commands = {
@@ -390,16 +390,24 @@ class Vehicle:
             self.publisher.say(m.MAV_SEVERITY_INFO, f"mode {name}")
         return m.MAV_RESULT_ACCEPTED
 
-    def _on_set_actuator(self, cmd: m.CommandLong, rx: m.Received, now: float) -> int:
-        """PX4: MAV_CMD_DO_SET_ACTUATOR, params 1-6 in -1..1 for actuator set 1-6 (param7 = 0, the
-        only set PX4 handles); the rudders are actuators 1 (stern) and 2 (bow). A NaN releases
-        the rudder (PX4 stores it: its output goes to its disarmed value, neutral here)."""
-        if ActuatorPath.DO_SET_ACTUATOR not in self.flavor.paths:
+    def _rudder_command_refused(self, path: ActuatorPath, rx: m.Received, now: float) -> int | None:
+        """A rudder COMMAND_LONG's authority: UNSUPPORTED if the flavor takes none by `path`,
+        DENIED if not from the controller; None if it may be obeyed."""
+        if path not in self.flavor.paths:
             self.gate.refused["unsupported_command"] += 1
             return m.MAV_RESULT_UNSUPPORTED
         if not self.gate.from_controller(rx):
             self.gate.refuse("not_controller", now, rx)
             return m.MAV_RESULT_DENIED
+        return None
+
+    def _on_set_actuator(self, cmd: m.CommandLong, rx: m.Received, now: float) -> int:
+        """PX4: MAV_CMD_DO_SET_ACTUATOR, params 1-6 in -1..1 for actuator set 1-6 (param7 = 0, the
+        only set PX4 handles); the rudders are actuators 1 (stern) and 2 (bow). A NaN releases
+        the rudder (PX4 stores it: its output goes to its disarmed value, neutral here)."""
+        refused = self._rudder_command_refused(ActuatorPath.DO_SET_ACTUATOR, rx, now)
+        if refused is not None:
+            return refused
         p = cmd.params
         if p[6] != 0.0 or any(math.isinf(x) for x in p[:6]):
             self.gate.refuse("bad_command", now, rx)
@@ -411,12 +419,9 @@ class Vehicle:
     def _on_set_servo(self, cmd: m.CommandLong, rx: m.Received, now: float) -> int:
         """ArduPilot: MAV_CMD_DO_SET_SERVO, param1 the servo (1: stern rudder, 2: bow), param2 PWM;
         a rudder is a servo with no function assigned, which DO_SET_SERVO drives (SRV_Channel)."""
-        if ActuatorPath.DO_SET_SERVO not in self.flavor.paths:
-            self.gate.refused["unsupported_command"] += 1
-            return m.MAV_RESULT_UNSUPPORTED
-        if not self.gate.from_controller(rx):
-            self.gate.refuse("not_controller", now, rx)
-            return m.MAV_RESULT_DENIED
+        refused = self._rudder_command_refused(ActuatorPath.DO_SET_SERVO, rx, now)
+        if refused is not None:
+            return refused
         servo, pwm = cmd.params[0], cmd.params[1]
         if servo not in (1.0, 2.0) or not PWM_MIN <= pwm <= PWM_MAX:
             self.gate.refuse("bad_command", now, rx)
