@@ -16,6 +16,7 @@ LAUNCHERS: dict[str, set[str]] = {
     "autopilot/launch/hil.py": {"plant_sim.config", "plant_sim.vehicle"},  # options, Mode
     "autopilot/launch/study.py": {"plant_sim.config"},  # the plant's options, the rudder limit
     "autopilot/launch/cosim.py": {"plant_sim.config", "plant_sim.plant", "plant_sim.vehicle"},
+    "autopilot/launch/batch.py": {"plant_sim.batch", "plant_sim.config"},  # the batched study
 }
 
 

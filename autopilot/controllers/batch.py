@@ -1,0 +1,207 @@
+"""The tracking laws over arrays of vehicles: one numpy element per vehicle, one reference for all.
+
+Each batch is built from the scalar laws themselves (a list of FeedbackLinearization or of
+AdaptiveComputedTorque / FuzzyAdaptiveComputedTorque instances), so gains, the model's derived
+constants, the projection box and the fuzzy plans are the scalar laws' own numbers; the update
+is theirs written over arrays, operation for operation (equation numbers as there). The scalar
+laws stay the reference: tests/test_batch.py checks a batch against them run by run.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from autopilot.controllers.adaptive import AdaptiveComputedTorque, UpdateScheme
+from autopilot.controllers.feedback_linearization import COS_PSI_MIN, FeedbackLinearization
+from autopilot.controllers.fuzzy import FuzzyAdaptiveComputedTorque, FuzzyGain
+from autopilot.reference import ReferenceSample
+
+Arrays = tuple[np.ndarray, ...]
+
+
+def _col(values: Sequence[float]) -> np.ndarray:
+    return np.array(values, dtype=float)
+
+
+class MeasurementArrays:
+    """What a law reads of every vehicle this period (Measurement's fields, arrays)."""
+
+    __slots__ = ("psi", "psidd", "r", "v", "y", "ydd", "ydot")
+
+    def __init__(self, y: np.ndarray, psi: np.ndarray, v: np.ndarray, r: np.ndarray, ydot: np.ndarray,
+                 ydd: np.ndarray, psidd: np.ndarray) -> None:
+        self.y, self.psi, self.v, self.r, self.ydot, self.ydd, self.psidd = y, psi, v, r, ydot, ydd, psidd
+
+
+def saturate(alpha_s: np.ndarray, alpha_b: np.ndarray, limit: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                                                   np.ndarray]:
+    """base.saturate per vehicle (limit inf: none): both rudders scaled by one factor."""
+    abs_s, abs_b = np.abs(alpha_s), np.abs(alpha_b)
+    peak = np.maximum(abs_s, abs_b)
+    over = peak > limit
+    if not over.any():
+        return alpha_s, alpha_b, over
+    k = limit / peak
+    stern_larger = abs_s >= abs_b
+    s = np.where(over, np.where(stern_larger, np.copysign(limit, alpha_s), alpha_s * k), alpha_s)
+    b = np.where(over, np.where(stern_larger, alpha_b * k, np.copysign(limit, alpha_b)), alpha_b)
+    return s, b, over
+
+
+def _clamped_cos(psi: np.ndarray) -> np.ndarray:
+    c = np.cos(psi)
+    return np.where(np.abs(c) < COS_PSI_MIN, np.copysign(COS_PSI_MIN, c), c)
+
+
+class OuterLoop:
+    """mu, nu of eqs (21)-(22) (FeedbackLinearization.outer_loop) per vehicle."""
+
+    def __init__(self, laws: Sequence[FeedbackLinearization]) -> None:
+        self.l1, self.l2 = _col([f.lambda1 for f in laws]), _col([f.lambda2 for f in laws])
+        self.u = _col([f.u for f in laws])
+
+    def __call__(self, e_y: np.ndarray, e_ydot: np.ndarray, e_psi: np.ndarray, e_psidot: np.ndarray,
+                 ref: ReferenceSample) -> tuple[np.ndarray, np.ndarray]:
+        l1, l2 = self.l1, self.l2
+        mu = ref.ydd_d - 2.0 * l1 * e_ydot - l1 * l1 * e_y
+        nu = ref.psidd_d - 2.0 * l2 * e_psidot - l2 * l2 * e_psi
+        return mu, nu
+
+
+def errors(m: MeasurementArrays, ref: ReferenceSample) -> Arrays:
+    """(e_y, e_ydot, e_psi, e_psidot) of eqs (19)-(20)."""
+    return m.y - ref.y_d, m.ydot - ref.ydot_d, m.psi - ref.psi_d, m.r - ref.psidot_d
+
+
+class FeedbackLinearizationBatch:
+    """FeedbackLinearization.update per vehicle: eqs (17)-(18) with the outer loop (21)-(22)."""
+
+    def __init__(self, laws: Sequence[FeedbackLinearization]) -> None:
+        self.outer = OuterLoop(laws)
+        self.a = tuple(_col([getattr(f, n) for f in laws]) for n in ("_a11", "_a12", "_a21", "_a22"))
+        self.bi = tuple(_col([getattr(f, n) for f in laws]) for n in ("_bi11", "_bi12", "_bi21", "_bi22"))
+
+    def update(self, m: MeasurementArrays, ref: ReferenceSample, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        mu, nu = self.outer(*errors(m, ref), ref)
+        u, v, r = self.outer.u, m.v, m.r
+        c, s = _clamped_cos(m.psi), np.sin(m.psi)
+        a11, a12, a21, a22 = self.a
+        bi11, bi12, bi21, bi22 = self.bi
+        vdot_req = (mu + v * r * s) / c - u * r
+        f1 = vdot_req - a11 * u * v - a12 * u * r
+        f2 = nu - a21 * u * v - a22 * u * r
+        u2 = u * u
+        return (bi11 * f1 + bi12 * f2) / u2, (bi21 * f1 + bi22 * f2) / u2
+
+
+class FuzzyGainBatch:
+    """FuzzyGain.__call__ over an array of errors: clamp, triangles, max per singleton, centroid."""
+
+    def __init__(self, gain: FuzzyGain) -> None:
+        self.lo, self.hi, self.outputs = gain._plan
+
+    def __call__(self, e: np.ndarray) -> np.ndarray:
+        e = np.where(e < self.lo, self.lo, np.where(e > self.hi, self.hi, e))
+        num = den = np.zeros_like(e)
+        for value, sets in self.outputs:
+            h = np.zeros_like(e)
+            for a, b, c in sets:
+                rising = np.ones_like(e) if b == a else (e - a) / (b - a)
+                falling = np.ones_like(e) if c == b else (c - e) / (c - b)
+                mu = np.where((e < a) | (e > c), 0.0, np.where(e <= b, rising, falling))
+                h = np.where(mu > h, mu, h)
+            num = num + h * value
+            den = den + h
+        return num / den
+
+
+class AdaptiveBatch:
+    """AdaptiveComputedTorque.update per vehicle (eqs 29-30, 35, 44 with projection), the fuzzy
+    law's Gamma (eq 46) for the vehicles whose law is FuzzyAdaptiveComputedTorque."""
+
+    def __init__(self, laws: Sequence[AdaptiveComputedTorque]) -> None:
+        schemes = {law.scheme for law in laws}
+        if len(schemes) != 1 or not all(law.hold_without_acceleration for law in laws):
+            raise ValueError("an adaptive batch needs one update scheme and hold_without_acceleration")
+        self.semi_implicit = schemes.pop() is UpdateScheme.SEMI_IMPLICIT
+        self.outer = OuterLoop([law._fl for law in laws])
+        self.p_hat = np.array([law.p_hat0 for law in laws]).T.copy()  # [8, N]
+        self.lower = np.array([law.box.lower for law in laws]).T
+        self.upper = np.array([law.box.upper for law in laws]).T
+        self.det_min = _col([law._det_min for law in laws])
+        self.gamma = np.array([law.gamma for law in laws]).T
+        (self.c0y, self.c1y), (self.c0p, self.c1p) = (
+            tuple(_col([law._c[ch][k] for law in laws]) for k in (0, 1)) for ch in (0, 1))  # Y = c0 e + c1 e'
+        self.limit = _col([np.inf if law.rudder_limit is None else law.rudder_limit for law in laws])
+        self.freeze = np.array([law.freeze_when_saturated for law in laws])
+        self._fuzzy = self._fuzzy_groups(laws)
+
+    @staticmethod
+    def _fuzzy_groups(laws: Sequence[AdaptiveComputedTorque]) -> list[tuple[np.ndarray, FuzzyGainBatch,
+                                                                           FuzzyGainBatch]]:
+        """Vehicles with equal fuzzy systems, evaluated together."""
+        groups: dict[tuple[FuzzyGain, FuzzyGain], list[int]] = {}
+        for i, law in enumerate(laws):
+            if isinstance(law, FuzzyAdaptiveComputedTorque):
+                groups.setdefault((law.gain_y, law.gain_psi), []).append(i)
+        return [(np.array(idx), FuzzyGainBatch(gy), FuzzyGainBatch(gp)) for (gy, gp), idx in groups.items()]
+
+    def gains(self, e_y: np.ndarray, e_psi: np.ndarray) -> np.ndarray:
+        """diag Gamma per vehicle ([8, N]): fixed, or eq (46) for the fuzzy laws' vehicles."""
+        if not self._fuzzy:
+            return self.gamma
+        g = self.gamma.copy()
+        for idx, gain_y, gain_psi in self._fuzzy:
+            g[:4, idx] = gain_y(e_y[idx])
+            g[4:, idx] = gain_psi(e_psi[idx])
+        return g
+
+    def update(self, m: MeasurementArrays, ref: ReferenceSample, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        e_y, e_ydot, e_psi, e_psidot = errors(m, ref)
+        mu, nu = self.outer(e_y, e_ydot, e_psi, e_psidot, ref)
+        v, r = m.v, m.r
+        c = _clamped_cos(m.psi)
+        vrs = v * r * np.sin(m.psi)
+        p = self.p_hat
+        w1c = (mu + vrs) / c
+        alpha_s = p[0] * w1c + p[1] * v + p[2] * r - p[3] * nu  # (29)-(30)
+        alpha_b = -p[4] * w1c + p[5] * v + p[6] * r + p[7] * nu
+        alpha_s, alpha_b, saturated = saturate(alpha_s, alpha_b, self.limit)
+        y1 = self.c0y * e_y + self.c1y * e_ydot  # eq (35)
+        y2 = self.c0p * e_psi + self.c1p * e_psidot
+        adapting = ~(saturated & self.freeze) & ~(np.isnan(m.ydd) | np.isnan(m.psidd))
+        if adapting.any():
+            self._adapt(m, c, vrs, dt, y1, y2, self.gains(e_y, e_psi), adapting)
+        return alpha_s, alpha_b
+
+    def _adapt(self, m: MeasurementArrays, c: np.ndarray, vrs: np.ndarray, dt: float, y1: np.ndarray,
+               y2: np.ndarray, g: np.ndarray, adapting: np.ndarray) -> None:
+        """AdaptiveComputedTorque._adapt per vehicle: eq (44), semi-implicit or Euler, projected."""
+        p = self.p_hat
+        det = p[0] * p[7] - p[3] * p[4]
+        adapting = adapting & ~(np.abs(det) < self.det_min)
+        h11, h12, h21, h22 = -p[7] * c / det, -p[3] * c / det, -p[4] / det, -p[0] / det
+        v, r, psidd = m.v, m.r, m.psidd
+        w1 = (m.ydd + vrs) / c  # regressor W at measured accelerations, eq (33)
+        w = (w1, v, r, -psidd, -w1, v, r, psidd)
+        z1, z2 = y1, y2
+        if self.semi_implicit:
+            qa = g[0] * w[0] * w[0] + g[1] * w[1] * w[1] + g[2] * w[2] * w[2] + g[3] * w[3] * w[3]
+            qb = g[4] * w[4] * w[4] + g[5] * w[5] * w[5] + g[6] * w[6] * w[6] + g[7] * w[7] * w[7]
+            m11 = h11 * h11 * qa + h12 * h12 * qb
+            m12 = h11 * h21 * qa + h12 * h22 * qb
+            m22 = h21 * h21 * qa + h22 * h22 * qb
+            d2 = dt * dt
+            s11, s12 = 1.0 + d2 * self.c1y * m11, d2 * self.c1y * m12
+            s21, s22 = d2 * self.c1p * m12, 1.0 + d2 * self.c1p * m22
+            det_s = s11 * s22 - s12 * s21
+            z1, z2 = (s22 * y1 - s12 * y2) / det_s, (s11 * y2 - s21 * y1) / det_s
+        zeta_a = h11 * z1 + h21 * z2  # H_hat^-T z
+        zeta_b = h12 * z1 + h22 * z2
+        for i, w_i in enumerate(w):
+            x = p[i] + dt * g[i] * w_i * (zeta_a if i < 4 else zeta_b)
+            x = np.where(x > self.lower[i], x, self.lower[i])
+            x = np.where(x < self.upper[i], x, self.upper[i])
+            p[i] = np.where(adapting, x, p[i])
