@@ -4,7 +4,8 @@ A batched study (autopilot.launch.batch) steps many vehicles without encoding a 
 vehicle per step; it puts each value through what the codec (link.codec) does to it instead:
 ODOMETRY's float32 fields, its yaw carried as a quaternion (float32) and read back with atan2,
 its time_usec, and SET_ACTUATOR_CONTROL_TARGET's float32 controls normalized by the full scale.
-tests/test_batch.py checks these against encoding and decoding real frames, bit for bit.
+tests/test_batch.py checks these against encoding and decoding real frames, bit for bit (the yaw
+to one ulp).
 """
 
 from __future__ import annotations
@@ -21,7 +22,9 @@ def f32(x: np.ndarray) -> np.ndarray:
 
 def yaw_in_transit(psi: np.ndarray) -> np.ndarray:
     """ODOMETRY's yaw: (cos psi/2, 0, 0, sin psi/2) as float32, then atan2(2 w z, 1 - 2 z^2)
-    (messages.yaw_to_quaternion, quaternion_to_euler with x = y = 0)."""
+    (messages.yaw_to_quaternion, quaternion_to_euler with x = y = 0). numpy's arctan2 is not libm's:
+    it differs from math.atan2 by one ulp on some inputs (39 of 500 random yaws), the one value
+    here that is not the codec's bit for bit; libm's per element would cost 0.1 us a vehicle."""
     w, z = f32(np.cos(0.5 * psi)), f32(np.sin(0.5 * psi))
     return np.arctan2(2.0 * (w * z + 0.0 * 0.0), 1.0 - 2.0 * (0.0 * 0.0 + z * z))
 

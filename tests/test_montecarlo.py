@@ -3,7 +3,8 @@
 Known answers: the draws are reproducible from their seed and inside the spread; the t
 interval of [1, 2, 3] is 2 +/- t(0.975, 2) / sqrt(3); pairing on made-up results gives the
 differences and win rates by hand; with no spread, every draw of the nominal scenario is the
-deterministic study's run, bit for bit (no model error, and that scenario has no current).
+deterministic study's run, bit for bit, on the scalar engine (no model error, and that scenario
+has no current; the batched engine is checked against the scalar one in tests/test_batch.py).
 """
 
 from __future__ import annotations
@@ -63,7 +64,7 @@ def test_without_spread_every_draw_is_the_deterministic_run(tmp_path):
     common = ["--scenarios", "nominal", "--cases", "0", "2", "--duration", "1", "--no-plots", "--jobs", "1"]
     r = run("autopilot.launch.study", *common, "--out", str(tmp_path / "one"), timeout=300)
     assert r.returncode == 0, r.stderr
-    r = run("autopilot.launch.study", *common, "--draws", "3", "--spread", "0",
+    r = run("autopilot.launch.study", *common, "--draws", "3", "--spread", "0", "--engine", "scalar",
             "--out", str(tmp_path / "mc"), timeout=300)
     assert r.returncode == 0, r.stderr
     one = json.loads((tmp_path / "one" / "study.json").read_text())["results"]

@@ -9,6 +9,7 @@ laws stay the reference: tests/test_batch.py checks a batch against them run by 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -96,24 +97,47 @@ class FeedbackLinearizationBatch:
         return (bi11 * f1 + bi12 * f2) / u2, (bi21 * f1 + bi22 * f2) / u2
 
 
-class FuzzyGainBatch:
-    """FuzzyGain.__call__ over an array of errors: clamp, triangles, max per singleton, centroid."""
+NEVER = (math.inf, math.inf, math.inf)  # a triangle no finite error is in: pads a singleton's rules
 
-    def __init__(self, gain: FuzzyGain) -> None:
-        self.lo, self.hi, self.outputs = gain._plan
+
+class FuzzyGainBatch:
+    """FuzzyGain.__call__ per element, each element with its own fuzzy system (a vehicle's sway or
+    heading channel): clamp, triangles, max per singleton, centroid.
+
+    All rules of all elements are evaluated at once ([singleton, rule, element], padded with
+    NEVER); the operations per element are _degree's and the sums run in singleton order, so each
+    gain equals its scalar system's."""
+
+    def __init__(self, gains: Sequence[FuzzyGain]) -> None:
+        plans = [g._plan for g in gains]
+        k_max = max(len(outputs) for _, _, outputs in plans)
+        r_max = max(len(sets) for _, _, outputs in plans for _, sets in outputs)
+        corners = np.empty((3, k_max, r_max, len(gains)))
+        self.values = np.zeros((k_max, len(gains)))  # a padded singleton: value 0, never fired
+        for j, (_, _, outputs) in enumerate(plans):
+            for k in range(k_max):
+                value, sets = outputs[k] if k < len(outputs) else (0.0, ())
+                self.values[k, j] = value
+                for r in range(r_max):
+                    corners[:, k, r, j] = sets[r] if r < len(sets) else NEVER
+        self.lo, self.hi = _col([p[0] for p in plans]), _col([p[1] for p in plans])
+        self.a, self.b, self.c = corners
+        self.vertical_up, self.vertical_down = self.b == self.a, self.c == self.b
+        with np.errstate(invalid="ignore"):  # inf - inf in the padding: unused (vertical)
+            self.rise = np.where(self.vertical_up, 1.0, self.b - self.a)  # divisors (1 where unused)
+            self.fall = np.where(self.vertical_down, 1.0, self.c - self.b)
 
     def __call__(self, e: np.ndarray) -> np.ndarray:
         e = np.where(e < self.lo, self.lo, np.where(e > self.hi, self.hi, e))
-        num = den = np.zeros_like(e)
-        for value, sets in self.outputs:
-            h = np.zeros_like(e)
-            for a, b, c in sets:
-                rising = np.ones_like(e) if b == a else (e - a) / (b - a)
-                falling = np.ones_like(e) if c == b else (c - e) / (c - b)
-                mu = np.where((e < a) | (e > c), 0.0, np.where(e <= b, rising, falling))
-                h = np.where(mu > h, mu, h)
-            num = num + h * value
-            den = den + h
+        a, b, c = self.a, self.b, self.c
+        rising = np.where(self.vertical_up, 1.0, (e - a) / self.rise)
+        falling = np.where(self.vertical_down, 1.0, (c - e) / self.fall)
+        mu = np.where((e < a) | (e > c), 0.0, np.where(e <= b, rising, falling))
+        h = np.maximum(np.max(mu, axis=1), 0.0)  # max aggregation per singleton
+        num = den = 0.0
+        for k in range(len(self.values)):  # in singleton order, as the scalar sums
+            num = num + h[k] * self.values[k]
+            den = den + h[k]
         return num / den
 
 
@@ -136,26 +160,25 @@ class AdaptiveBatch:
             tuple(_col([law._c[ch][k] for law in laws]) for k in (0, 1)) for ch in (0, 1))  # Y = c0 e + c1 e'
         self.limit = _col([np.inf if law.rudder_limit is None else law.rudder_limit for law in laws])
         self.freeze = np.array([law.freeze_when_saturated for law in laws])
-        self._fuzzy = self._fuzzy_groups(laws)
+        self._fuzzy = self._fuzzy(laws)
 
     @staticmethod
-    def _fuzzy_groups(laws: Sequence[AdaptiveComputedTorque]) -> list[tuple[np.ndarray, FuzzyGainBatch,
-                                                                           FuzzyGainBatch]]:
-        """Vehicles with equal fuzzy systems, evaluated together."""
-        groups: dict[tuple[FuzzyGain, FuzzyGain], list[int]] = {}
-        for i, law in enumerate(laws):
-            if isinstance(law, FuzzyAdaptiveComputedTorque):
-                groups.setdefault((law.gain_y, law.gain_psi), []).append(i)
-        return [(np.array(idx), FuzzyGainBatch(gy), FuzzyGainBatch(gp)) for (gy, gp), idx in groups.items()]
+    def _fuzzy(laws: Sequence[AdaptiveComputedTorque]) -> tuple[np.ndarray, FuzzyGainBatch] | None:
+        """The fuzzy laws' vehicles and their systems: sway channels, then heading channels."""
+        fuzzy = [(i, law) for i, law in enumerate(laws) if isinstance(law, FuzzyAdaptiveComputedTorque)]
+        if not fuzzy:
+            return None
+        gains = [law.gain_y for _, law in fuzzy] + [law.gain_psi for _, law in fuzzy]
+        return np.array([i for i, _ in fuzzy]), FuzzyGainBatch(gains)
 
     def gains(self, e_y: np.ndarray, e_psi: np.ndarray) -> np.ndarray:
         """diag Gamma per vehicle ([8, N]): fixed, or eq (46) for the fuzzy laws' vehicles."""
-        if not self._fuzzy:
+        if self._fuzzy is None:
             return self.gamma
+        idx, fuzzy = self._fuzzy
         g = self.gamma.copy()
-        for idx, gain_y, gain_psi in self._fuzzy:
-            g[:4, idx] = gain_y(e_y[idx])
-            g[4:, idx] = gain_psi(e_psi[idx])
+        gamma = fuzzy(np.concatenate((e_y[idx], e_psi[idx])))
+        g[:4, idx], g[4:, idx] = gamma[:len(idx)], gamma[len(idx):]
         return g
 
     def update(self, m: MeasurementArrays, ref: ReferenceSample, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -185,11 +208,11 @@ class AdaptiveBatch:
         h11, h12, h21, h22 = -p[7] * c / det, -p[3] * c / det, -p[4] / det, -p[0] / det
         v, r, psidd = m.v, m.r, m.psidd
         w1 = (m.ydd + vrs) / c  # regressor W at measured accelerations, eq (33)
-        w = (w1, v, r, -psidd, -w1, v, r, psidd)
+        w = np.stack((w1, v, r, -psidd, -w1, v, r, psidd))  # W's rows: p1..p4 (alpha_s), p5..p8 (alpha_b)
         z1, z2 = y1, y2
         if self.semi_implicit:
-            qa = g[0] * w[0] * w[0] + g[1] * w[1] * w[1] + g[2] * w[2] * w[2] + g[3] * w[3] * w[3]
-            qb = g[4] * w[4] * w[4] + g[5] * w[5] * w[5] + g[6] * w[6] * w[6] + g[7] * w[7] * w[7]
+            q = g * w * w  # each row of W squared, weighted by Gamma; summed in order below
+            qa, qb = q[0] + q[1] + q[2] + q[3], q[4] + q[5] + q[6] + q[7]
             m11 = h11 * h11 * qa + h12 * h12 * qb
             m12 = h11 * h21 * qa + h12 * h22 * qb
             m22 = h21 * h21 * qa + h22 * h22 * qb
@@ -198,10 +221,8 @@ class AdaptiveBatch:
             s21, s22 = d2 * self.c1p * m12, 1.0 + d2 * self.c1p * m22
             det_s = s11 * s22 - s12 * s21
             z1, z2 = (s22 * y1 - s12 * y2) / det_s, (s11 * y2 - s21 * y1) / det_s
-        zeta_a = h11 * z1 + h21 * z2  # H_hat^-T z
-        zeta_b = h12 * z1 + h22 * z2
-        for i, w_i in enumerate(w):
-            x = p[i] + dt * g[i] * w_i * (zeta_a if i < 4 else zeta_b)
-            x = np.where(x > self.lower[i], x, self.lower[i])
-            x = np.where(x < self.upper[i], x, self.upper[i])
-            p[i] = np.where(adapting, x, p[i])
+        zeta = np.repeat(np.stack((h11 * z1 + h21 * z2, h12 * z1 + h22 * z2)), 4, axis=0)  # H_hat^-T z
+        x = p + dt * g * w * zeta
+        x = np.where(x > self.lower, x, self.lower)  # the projection on the box
+        x = np.where(x < self.upper, x, self.upper)
+        self.p_hat = np.where(adapting, x, p)

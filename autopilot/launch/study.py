@@ -31,7 +31,7 @@ from autopilot.config import OPTIONS as AUTOPILOT
 from autopilot.config import ControllerSettings
 from autopilot.controllers.adaptive import AdaptiveComputedTorque, b_inv_det, nominal_parameters
 from autopilot.core import AutopilotCore
-from autopilot.launch import cosim, findings, montecarlo
+from autopilot.launch import batch, cosim, findings, montecarlo, tasks
 from link import signals as sig
 from link.clock import WALL
 from link.description import RUDDERS, SCENARIOS, Scenario
@@ -43,6 +43,7 @@ BAND_Y = 0.05  # m, error band for "time to enter"
 BAND_PSI = 0.05  # rad
 STEADY_FRACTION = 0.5  # the steady window is the second half of a run (10-20 s of the paper's 20 s)
 VEHICLE = Options(PLANT, RUDDERS)  # the vehicle options a study takes, over every scenario's own
+SCORING = batch.Scoring(STEADY_FRACTION, BAND_Y, BAND_PSI)  # the batched runs score as metrics_of
 
 
 @dataclass(frozen=True, slots=True)
@@ -164,6 +165,22 @@ def evaluate_udp(scenario: Scenario, case: Case, duration: float, dt: float,
     return {"scenario": scenario.name, "case": case.label, "metrics": metrics_of(rec, dt, limit, None)}
 
 
+def on_draw(case: Case, draw: montecarlo.Draw, vehicle: Table | None) -> tuple[Case, Table]:
+    """A case and the vehicle options on one draw: its model error and its current's seed."""
+    return Case(case.label, merge(case.control, draw.control())), merge(vehicle, {"plant": draw.plant()})
+
+
+def batch_task(scenario: Scenario, cases: list[Case], draws: list[montecarlo.Draw], duration: float,
+               dt: float, vehicle: Table | None = None) -> list[dict[str, Any]]:
+    """Every case on every draw given, as one batched simulation (autopilot.launch.batch): the
+    results of `evaluate` on the same draws, to rounding (tests/test_batch.py)."""
+    plan = [(c, d) for c in cases for d in draws]
+    tables = [case_tables(scenario, case, dt, v) for c, d in plan for case, v in [on_draw(c, d, vehicle)]]
+    results = batch.BatchRun(tables, SCORING).run(duration)
+    return [{"scenario": scenario.name, "case": c.label, "draw": d.index, **r}
+            for (c, d), r in zip(plan, results, strict=True)]
+
+
 # --- output -----------------------------------------------------------------------------------
 
 
@@ -251,6 +268,13 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1, help="the draws' seed (default: 1)")
     p.add_argument("--spread", type=float, default=0.3,
                    help="each model coefficient's factor is uniform in 1 +/- this (default: 0.3)")
+    p.add_argument("--engine", choices=("batched", "scalar"), default="batched",
+                   help="Monte Carlo runs: batched over arrays of vehicles (default), or each run as "
+                        "its own co-simulation (the reference)")
+    p.add_argument("--scheduler", default=tasks.LOCAL, metavar="ADDRESS",
+                   help="where batched runs go: 'local' (a Dask cluster of --jobs workers, default), "
+                        "'none' (this process), or a Dask scheduler's address (tcp://host:8786)")
+    p.add_argument("--chunk", type=int, default=50, help="draws per batched task (default: 50)")
     VEHICLE.add_to(p)  # over every scenario's own values (--dt is the study's, for both sides)
     return p
 
@@ -263,15 +287,36 @@ def selected(args: argparse.Namespace) -> list[tuple[Scenario, Case]]:
     return [(s, c) for s in scenarios for c in cases]
 
 
+def run_batched(runs: list[tuple[Scenario, Case]], args: argparse.Namespace,
+                draws: list[montecarlo.Draw]) -> list[dict[str, Any]]:
+    """Every case on every draw, batched: a task per scenario and chunk of draws, on the scheduler."""
+    if args.chunk < 1:
+        raise ValueError(f"--chunk must be at least 1, got {args.chunk}")
+    scenarios = list({s.name: s for s, _ in runs}.values())
+    cases = list({c.label: c for _, c in runs}.values())
+    chunks = [draws[i:i + args.chunk] for i in range(0, len(draws), args.chunk)]
+    vehicle, steps = VEHICLE.tables(args), round(args.duration / args.dt)
+    plan = [(s, chunk) for s in scenarios for chunk in chunks]
+    todo = [(batch_task, (s, cases, chunk, args.duration, args.dt, vehicle)) for s, chunk in plan]
+    labels = [f"{s.name} / draws {chunk[0].index}-{chunk[-1].index}" for s, chunk in plan]
+    weights = [len(cases) * len(chunk) * steps for _, chunk in plan]
+    done = tasks.run(todo, weights, labels, args.scheduler, args.jobs)
+    rank = {(s.name, c.label): i for i, (s, c) in enumerate(runs)}
+    results = [r for part in done for r in part]
+    return sorted(results, key=lambda r: (rank[r["scenario"], r["case"]], r["draw"]))
+
+
 def run_all(runs: list[tuple[Scenario, Case]], args: argparse.Namespace,
             draws: list[montecarlo.Draw] | None = None) -> list[dict[str, Any]]:
     """Every run, in the order given (per draw, when draws are given: each case on each draw)."""
+    if draws is not None and args.engine == "batched" and not args.udp:
+        return run_batched(runs, args, draws)
     fn = evaluate_udp if args.udp else evaluate
     jobs = 1 if args.udp else max(1, args.jobs)  # a UDP run already occupies two processes
     vehicle = VEHICLE.tables(args)
-    plan = [(s, c, None, vehicle) for s, c in runs] if draws is None else [
-        (s, Case(c.label, merge(c.control, d.control())), d.index, merge(vehicle, {"plant": d.plant()}))
-        for s, c in runs for d in draws]
+    plan = [(s, c, None, vehicle) for s, c in runs]
+    if draws is not None:
+        plan = [(s, case, d.index, v) for s, c in runs for d in draws for case, v in [on_draw(c, d, vehicle)]]
     start, results = WALL.now(), []
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = {pool.submit(fn, s, c, args.duration, args.dt, v): (i, s, c, d)
@@ -316,6 +361,8 @@ def main(argv: list[str] | None = None) -> int:
         doc = {"duration_s": args.duration, "dt_s": args.dt, "steady_from_s": STEADY_FRACTION * args.duration,
                "bands": {"e_y_m": BAND_Y, "e_psi_rad": BAND_PSI}, "wall_s": wall,
                "transport": "udp" if args.udp else "in-process codec",
+               "engine": "batched" if draws and args.engine == "batched" and not args.udp else "scalar",
+               "vehicle_steps": len(results) * round(args.duration / args.dt),
                "scenarios": {s.name: s.description for s in SCENARIOS.values()},
                "results": [{k: v for k, v in r.items() if k != "series"} for r in results]}
         if mc is not None:
@@ -323,7 +370,8 @@ def main(argv: list[str] | None = None) -> int:
             doc["monte_carlo"] = {"draws": args.draws, "seed": args.seed, "spread": args.spread,
                                   "draw_factors": factors, **mc}
         (out / "study.json").write_text(json.dumps(doc, indent=1, default=float) + "\n")
-        print(f"{len(results)} runs in {wall:.1f} s wall; outputs in {out} "
+        print(f"{len(results)} runs in {wall:.1f} s wall "
+              f"({doc['vehicle_steps'] / wall:,.0f} vehicle-steps/s, {doc['engine']}); outputs in {out} "
               f"(study.json{', ' + str(len(plots)) + ' PNG plots' if plots else ''})")
         return EXIT_OK
 
