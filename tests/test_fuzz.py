@@ -156,7 +156,10 @@ def test_arm_commands_with_odd_parameters_are_denied(p1, p2, command):
     assert v.armed == (valid and p1 == 1.0)
     if command == 400 and not valid:
         assert v.refused["bad_arm_params"] == 1
-    if command != 400:
+    # Any other command: UNSUPPORTED unless the vehicle has a handler for it (the ground-station
+    # services of issue 11 answer some, e.g. 410 GET_HOME_POSITION; a rudder command is UNSUPPORTED
+    # by a flavor without its path); either way it does not arm (asserted above).
+    if command not in set(v._commands) | set(v.station.commands):
         assert v.refused["unsupported_command"] == 1
 
 
