@@ -21,17 +21,25 @@ from autopilot.controllers.adaptive import (
     PAPER_PHI,
     AdaptiveComputedTorque,
     FilterForm,
+    ParameterBox,
+    nominal_parameters,
 )
 from autopilot.controllers.base import Controller
 from autopilot.controllers.feedback_linearization import PAPER_LAMBDA, FeedbackLinearization
 from autopilot.controllers.fuzzy import (
     DEFAULT_SETS_PSI,
     DEFAULT_SETS_Y,
+    INPUT_LABELS,
     MAGNITUDE_RULES,
+    OUTPUT_LABELS,
     PAPER_RULES,
     FuzzyAdaptiveComputedTorque,
     FuzzyGain,
+    InputSets,
+    Singletons,
+    Triangle,
 )
+from autopilot.controllers.fuzzy import RuleBase as FuzzyRules
 from autopilot.core import AutopilotCore
 from autopilot.estimation import AccelerationEstimator
 from autopilot.loop import LoopConfig
@@ -68,6 +76,13 @@ class FilterFormName(enum.StrEnum):
 
 
 RULES = {RuleBase.PAPER: PAPER_RULES, RuleBase.MAGNITUDE: MAGNITUDE_RULES}
+
+
+def _scaled(sets: InputSets, factor: float) -> InputSets:
+    if factor == 1.0:
+        return sets
+    return InputSets(tuple(Triangle(t.left * factor, t.peak * factor, t.right * factor) for t in sets.sets),
+                     sets.labels)
 FILTER_FORMS = {FilterFormName.E_PLUS_PHI_EDOT: FilterForm.E_PLUS_PHI_EDOT,
                 FilterFormName.EDOT_PLUS_PHI_E: FilterForm.EDOT_PLUS_PHI_E}
 
@@ -91,6 +106,11 @@ class ControllerSettings:
                               flag="--model-set", table=overridden)
     accel_tau: float = opt(0.0, "low-pass of the acceleration estimate (0: backward difference)", "s")
     freeze_when_saturated: bool = opt(True, "hold adaptation while a command is scaled to the range")
+    box_factor: float = opt(3.0, "projection box: each p_i within this factor of the model's", "-")
+    rules: str = opt("", "fuzzy rules as the outputs of NB,NS,ZE,PS,PB, e.g. VL,M,S,M,VL (over "
+                         "--rule-base)")
+    fuzzy_scale: float = opt(1.0, "the fuzzy input sets' corners times this (both channels)", "-")
+    singleton_ratio: float = opt(2.0, "fuzzy singletons VS..VL: gamma times this to the -2..2", "-")
 
     def __post_init__(self) -> None:
         for name, kind in (("controller", ControllerKind), ("rule_base", RuleBase),
@@ -104,6 +124,31 @@ class ControllerSettings:
                 raise ConfigError(f"unknown {what} {value!r}; choose from {choices}") from None
         if not (math.isfinite(self.nominal_scale) and self.nominal_scale > 0):
             raise ConfigError(f"nominal_scale must be positive, got {self.nominal_scale}")
+        for name in ("fuzzy_scale", "singleton_ratio"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > (1.0 if name == "singleton_ratio" else 0.0)):
+                raise ConfigError(f"{name} must be {'> 1' if name == 'singleton_ratio' else 'positive'}, "
+                                  f"got {value}")
+        if self.rules:
+            self.rule_set()  # names every problem of a custom rule base now
+
+    def rule_set(self) -> FuzzyRules:
+        """The fuzzy rule base: `rules` when given (one output label per input set), else by name."""
+        if not self.rules:
+            return RULES[self.rule_base]
+        outputs = [x.strip() for x in self.rules.split(",")]
+        if len(outputs) != len(INPUT_LABELS) or not set(outputs) <= set(OUTPUT_LABELS):
+            raise ConfigError(f"rules must be {len(INPUT_LABELS)} of {','.join(OUTPUT_LABELS)} (the outputs "
+                              f"of {','.join(INPUT_LABELS)}), got {self.rules!r}")
+        return FuzzyRules(tuple(zip(INPUT_LABELS, outputs, strict=True)))
+
+    def fuzzy_gains(self) -> tuple[FuzzyGain, FuzzyGain]:
+        """The sway and heading systems of eq (46): the shipped sets times fuzzy_scale, singletons
+        gamma * singleton_ratio^(-2..2) (the defaults give DEFAULT_SINGLETONS exactly)."""
+        outputs = Singletons(tuple(self.gamma * self.singleton_ratio**k for k in (-2, -1, 0, 1, 2)))
+        rules = self.rule_set()
+        return tuple(FuzzyGain(_scaled(sets, self.fuzzy_scale), outputs, rules)  # type: ignore[return-value]
+                     for sets in (DEFAULT_SETS_Y, DEFAULT_SETS_PSI))
 
     @property
     def gains(self) -> tuple[float, float]:
@@ -188,8 +233,9 @@ def build_controller(s: ControllerSettings, rudder_limit: float | None = None) -
                                   form=FILTER_FORMS[s.filter_form], rudder_limit=rudder_limit,
                                   freeze_when_saturated=s.freeze_when_saturated,
                                   hold_without_acceleration=True)  # the first sample has no derivative
+    if s.box_factor != 3.0:  # else the law's own default box (ParameterBox.around, factor 3)
+        kwargs["box"] = ParameterBox.around(nominal_parameters(s.nominal()), s.box_factor)
     if s.controller is ControllerKind.ADAPTIVE:
         return AdaptiveComputedTorque(s.nominal(), **kwargs)
-    rules = RULES[s.rule_base]
-    return FuzzyAdaptiveComputedTorque(s.nominal(), gain_y=FuzzyGain(DEFAULT_SETS_Y, rules=rules),
-                                       gain_psi=FuzzyGain(DEFAULT_SETS_PSI, rules=rules), **kwargs)
+    gain_y, gain_psi = s.fuzzy_gains()
+    return FuzzyAdaptiveComputedTorque(s.nominal(), gain_y=gain_y, gain_psi=gain_psi, **kwargs)

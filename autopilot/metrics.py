@@ -103,3 +103,15 @@ def overshoot(e: FloatArray) -> dict[str, float]:
         return {"overshoot": 0.0, "fraction": 0.0}
     worst = float(np.nanmax(other[crossed[0]:]))
     return {"overshoot": worst, "fraction": worst / abs(float(e[0]))}
+
+
+def excitation(gram: FloatArray, n: int) -> dict[str, float]:
+    """How persistently a regressor excites its parameters over a window: the eigenvalues of
+    R = (1/n) sum phi phi^T, `gram` the sum over n samples. Estimates converge in the directions
+    where R is positive definite, at rates ~ gamma lambda(R); lambda_min near 0 (ratio near 0)
+    means some combination of the parameters is not seen at all (Narendra & Annaswamy, ch. 2)."""
+    if n == 0:
+        return {"lambda_min": math.nan, "lambda_max": math.nan, "ratio": math.nan, "steps": 0}
+    ev = np.linalg.eigvalsh(np.asarray(gram) / n)
+    return {"lambda_min": float(ev[0]), "lambda_max": float(ev[-1]),
+            "ratio": float(ev[0] / ev[-1]) if ev[-1] > 0 else math.nan, "steps": int(n)}

@@ -43,7 +43,7 @@ def test_a_seeded_subset_of_the_study_reproduces_its_numbers(tmp_path):
             same = (math.isnan(w) and math.isnan(h)) or w == h or abs(h - w) <= max(1e-9 * abs(w), 1e-12)
             assert same, f"{e['scenario']} / {e['case']} {key}: {h!r}, was {w!r}"
             compared += 1
-    assert compared == 303  # 9 runs of 33 or 34 numbers (the adaptive laws add a parameter error)
+    assert compared == 327  # 9 runs of 33 numbers, 4 more (the excitation) for the 6 adaptive ones
 
 
 def test_the_findings_table_comes_from_study_json(tmp_path):

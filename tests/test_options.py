@@ -23,6 +23,8 @@ from link.options import DEG, Leaf, OptionError, Options, Section, build, merge,
 from plant_sim import cli as sim_cli
 from plant_sim import config as vehicle_config
 
+TEXT_CANDIDATES = {"--rules": ["VL,M,S,M,VL"]}  # a text option's valid non-default values
+
 
 def _candidates(leaf: Leaf) -> list[object]:
     """Values other than the default to try, in flag units, the first valid one is used."""
@@ -33,6 +35,8 @@ def _candidates(leaf: Leaf) -> list[object]:
         return [not d]
     if isinstance(leaf.kind, type) and issubclass(leaf.kind, enum.Enum):
         return [e.value for e in leaf.kind if e != d]
+    if leaf.kind is str:
+        return TEXT_CANDIDATES[leaf.flag]
     shown = d / leaf.shown[1] if (leaf.shown and d is not None) else d
     if leaf.kind is int:
         return [shown + 1, shown + 2, 2, 1]

@@ -340,6 +340,7 @@ class AdaptiveComputedTorque:
         self.p_hat = list(self.p_hat0)
         self._mu = self._nu = self._y1 = self._y2 = self._v = 0.0
         self._saturated = self._adapting = False
+        self.regressor: tuple[float, ...] | None = None  # W of the last update; None if none was made
         self._gains: tuple[float, ...] = self.gamma
         self._warned = False
 
@@ -376,6 +377,7 @@ class AdaptiveComputedTorque:
         self._v = _xpx(self._pch, e_y, e_ydot, e_psi, e_psidot)  # V of eq (36) without the p_tilde part
         self._gains = self.gains(e_y, e_psi)
         self._adapting = self._may_adapt(meas)
+        self.regressor = None
         if self._adapting:
             self._adapt(meas, c, vrs, dt)
         return alpha_s, alpha_b
@@ -405,6 +407,7 @@ class AdaptiveComputedTorque:
         v, r, psidd = meas.v, meas.r, meas.psidd
         w1 = (meas.ydd + vrs) / c  # regressor W at measured accelerations, eq (33)
         w = (w1, v, r, -psidd, -w1, v, r, psidd)  # W's rows: (p1..p4) of alpha_s, (p5..p8) of alpha_b
+        self.regressor = w  # what this period's update saw (the study's excitation measure)
         z1, z2 = self._y1, self._y2
         if self.scheme is UpdateScheme.SEMI_IMPLICIT:
             z1, z2 = self._implicit_in_update(h11, h12, h21, h22, w, g, dt)

@@ -161,6 +161,8 @@ class AdaptiveBatch:
         self.limit = _col([np.inf if law.rudder_limit is None else law.rudder_limit for law in laws])
         self.freeze = np.array([law.freeze_when_saturated for law in laws])
         self._fuzzy = self._fuzzy(laws)
+        self.regressor = np.zeros((8, len(laws)))  # W of the last update, where `regressing`
+        self.regressing = np.zeros(len(laws), bool)
 
     @staticmethod
     def _fuzzy(laws: Sequence[AdaptiveComputedTorque]) -> tuple[np.ndarray, FuzzyGainBatch] | None:
@@ -195,6 +197,7 @@ class AdaptiveBatch:
         y1 = self.c0y * e_y + self.c1y * e_ydot  # eq (35)
         y2 = self.c0p * e_psi + self.c1p * e_psidot
         adapting = ~(saturated & self.freeze) & ~(np.isnan(m.ydd) | np.isnan(m.psidd))
+        self.regressing = np.zeros(len(adapting), bool)
         if adapting.any():
             self._adapt(m, c, vrs, dt, y1, y2, self.gains(e_y, e_psi), adapting)
         return alpha_s, alpha_b
@@ -205,10 +208,12 @@ class AdaptiveBatch:
         p = self.p_hat
         det = p[0] * p[7] - p[3] * p[4]
         adapting = adapting & ~(np.abs(det) < self.det_min)
+        self.regressing = adapting  # the vehicles whose update this period saw `regressor`
         h11, h12, h21, h22 = -p[7] * c / det, -p[3] * c / det, -p[4] / det, -p[0] / det
         v, r, psidd = m.v, m.r, m.psidd
         w1 = (m.ydd + vrs) / c  # regressor W at measured accelerations, eq (33)
         w = np.stack((w1, v, r, -psidd, -w1, v, r, psidd))  # W's rows: p1..p4 (alpha_s), p5..p8 (alpha_b)
+        self.regressor = w
         z1, z2 = y1, y2
         if self.semi_implicit:
             q = g * w * w  # each row of W squared, weighted by Gamma; summed in order below

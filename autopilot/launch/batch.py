@@ -127,6 +127,13 @@ class Estimates:
         self.inside, self.finite = np.ones(n, bool), np.ones(n, bool)
         self.min_det = np.full(n, np.inf)
         self.samples: list[tuple[int, np.ndarray]] = []  # (step, p_hat [8, n])
+        self.gram, self.updates = np.zeros((4, 4, n)), np.zeros(n, int)  # the steady window's W rows
+
+    def excite(self, regressor: np.ndarray, seen: np.ndarray) -> None:
+        """One steady step's alpha_s row of W, (w1, v, r, -psidd), of the vehicles that updated."""
+        phi = np.where(seen, regressor[:4], 0.0)
+        self.gram += phi[:, None] * phi[None, :]
+        self.updates += seen
 
     def add(self, p: np.ndarray, k0: int, stride: int) -> None:
         """Rows k0.. of p_hat ([steps, 8, vehicles])."""
@@ -182,7 +189,7 @@ class BatchRun:
         kept: dict[str, list[np.ndarray]] = {name: [] for name in SERIES}
         for k0 in range(0, n_steps, BLOCK):
             rows = min(BLOCK, n_steps - k0)
-            block, p_hat = self._block(t_all[k0:k0 + rows], law)
+            block, p_hat = self._block(t_all[k0:k0 + rows], law, k0, steady_from, estimates)
             for name in SERIES:
                 running[name].add(block[name], t_all[k0:k0 + rows], k0, steady_from)
                 if keep:
@@ -197,7 +204,8 @@ class BatchRun:
                 r["series"] = {name: np.concatenate(kept[name])[:, self.order.index(i)] for name in SERIES}
         return out
 
-    def _block(self, times: np.ndarray, law: Any) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
+    def _block(self, times: np.ndarray, law: Any, k0: int, steady_from: int,
+               estimates: Estimates | None) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
         rows, n = len(times), self.n
         block = {name: np.empty((rows, n)) for name in SERIES}
         p_hat = None if law is None else np.empty((rows, 8, self.n - self.n_fixed))
@@ -218,6 +226,8 @@ class BatchRun:
             block["alpha_s"][j], block["alpha_b"][j] = plant.angles
             if p_hat is not None:
                 p_hat[j] = law.p_hat
+                if k0 + j >= steady_from and estimates is not None:
+                    estimates.excite(law.regressor, law.regressing)
             self._saturated += np.maximum(np.abs(a_s), np.abs(a_b)) >= self.limit * (1 - 1e-9)
         return block, p_hat
 
@@ -229,12 +239,12 @@ class BatchRun:
             s = running[name]
             over, fraction = s.overshoot()
             fig[name] = {"t_band": s.t_band(t_all), "peak_steady": s.peak[1], "overshoot": over,
-                         "fraction": fraction}
+                         "fraction": fraction, "all": s.window(0, dt), "steady": s.window(1, dt)}
         for i in range(self.n):
             m: dict[str, Any] = {}
             for name in ("e_y", "e_psi"):
-                s, f = running[name], fig[name]
-                m[name] = {"all": _pick(s.window(0, dt), i), "steady": _pick(s.window(1, dt), i),
+                f = fig[name]
+                m[name] = {"all": _pick(f["all"], i), "steady": _pick(f["steady"], i),
                            "t_band": float(f["t_band"][i]), "peak_steady": float(f["peak_steady"][i]),
                            "overshoot": {"overshoot": float(f["overshoot"][i]),
                                          "fraction": float(f["fraction"][i])}}
@@ -279,6 +289,7 @@ class BatchRun:
                 times.append(float(t_all[k]))
                 errors.append(float(np.linalg.norm(p[:, j] - pt) / np.linalg.norm(pt)))
             m["param_error"] = {"t": times, "relative": errors}
+            m["excitation"] = metrics.excitation(est.gram[:, :, j], int(est.updates[j]))
             per[i].update(inside_box=bool(est.inside[j]), min_abs_det=float(est.min_det[j]),
                           finite_estimates=bool(est.finite[j]))
 

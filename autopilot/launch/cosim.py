@@ -51,6 +51,7 @@ class Record:
     alpha_s: list[float] = field(default_factory=list)
     alpha_b: list[float] = field(default_factory=list)
     p_hat: list[tuple[float, ...]] = field(default_factory=list)  # adaptive laws only
+    regressor: list[tuple[float, ...] | None] = field(default_factory=list)  # W seen by each update (or None)
     states: list[tuple[float, ...]] = field(default_factory=list)  # (t, x, y, psi, v, r) after each step
 
 
@@ -99,6 +100,7 @@ class CoSimulation:
         rec.states.append((plant.t, x[0], x[1], x[2], x[3], x[4]))
         if self._estimates:
             rec.p_hat.append(tuple(self.core.controller.p_hat))  # type: ignore[attr-defined]
+            rec.regressor.append(self.core.controller.regressor)  # type: ignore[attr-defined]
 
 
 def run(tables: Mapping[str, Table], duration: float,

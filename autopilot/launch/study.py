@@ -99,7 +99,17 @@ def metrics_of(rec: cosim.Record, dt: float, limit: float,
     if rec.p_hat and p_true is not None:
         p_hat, p = np.array(rec.p_hat[-1]), np.array(p_true)
         out["param_error_final"] = float(np.linalg.norm(p_hat - p) / np.linalg.norm(p))
+    if rec.regressor:
+        out["excitation"] = excitation(rec, steady)
     return out
+
+
+def excitation(rec: cosim.Record, steady: np.ndarray) -> dict[str, float]:
+    """metrics.excitation of the alpha_s row of W, (w1, v, r, -psidd), over the steady window's
+    updates (the alpha_b row is the same up to signs: same eigenvalues)."""
+    rows = np.array([w[:4] for w, s in zip(rec.regressor, steady, strict=True) if s and w is not None])
+    rows = rows.reshape(-1, 4)
+    return metrics.excitation(rows.T @ rows, len(rows))
 
 
 def param_error_trajectory(rec: cosim.Record, plant: Any, dt: float, every_s: float = 1.0) -> dict[str, list]:
