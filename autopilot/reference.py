@@ -99,11 +99,17 @@ PAPER_REFERENCE = SineReference()
 FLYABLE_REFERENCE = AlignedSineReference(a_y=1.0, w_y=0.3)
 """A reference within the authority of +/-0.4 rad rudders (used by the realistic scenario)."""
 
+INSIDE_REFERENCE = AlignedSineReference(a_y=0.5, w_y=0.4)
+"""The authority scenarios' reference: the plant's demand on it is 32 % of +/-0.4 rad and 3 % of
+2 rad/s (the bow rudder; autopilot.launch.authority), leaving the rest for a current and errors."""
+
 
 class ReferenceName(enum.StrEnum):
     PAPER = "paper"  # y_d = 2 sin 2t, psi_d = sin 2t (section IV)
     FLYABLE = "flyable"  # what rudders limited to +/-0.4 rad can follow
+    INSIDE = "inside"  # well inside their authority: y_d = 0.5 sin 0.4t, heading along the path
 
 
 REFERENCES: dict[ReferenceName, Reference] = {ReferenceName.PAPER: PAPER_REFERENCE,
-                                              ReferenceName.FLYABLE: FLYABLE_REFERENCE}
+                                              ReferenceName.FLYABLE: FLYABLE_REFERENCE,
+                                              ReferenceName.INSIDE: INSIDE_REFERENCE}

@@ -64,6 +64,12 @@ CASES = (
     Case("adaptive", {"controller": "adaptive"}),
     Case("fuzzy (paper rules)", {"controller": "fuzzy_adaptive", "rule_base": "paper"}),
     Case("fuzzy (magnitude)", {"controller": "fuzzy_adaptive", "rule_base": "magnitude"}),
+    # the adaptive laws at FL's gain (issue 13): each law beside FL at equal lambda
+    Case("adaptive l=5", {"controller": "adaptive", "lambda1": 5.0, "lambda2": 5.0}),
+    Case("fuzzy (paper rules) l=5", {"controller": "fuzzy_adaptive", "rule_base": "paper",
+                                     "lambda1": 5.0, "lambda2": 5.0}),
+    Case("fuzzy (magnitude) l=5", {"controller": "fuzzy_adaptive", "rule_base": "magnitude",
+                                   "lambda1": 5.0, "lambda2": 5.0}),
 )
 
 
