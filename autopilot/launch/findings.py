@@ -34,7 +34,7 @@ def monte_carlo_table(mc: dict[str, Any]) -> str:
              f"mean [95 % interval]; paired against {mc['baseline']}.", "",
              "| scenario | case | steady RMS e_y (m) | steady RMS e_psi (rad) | difference in e_y "
              "| win rate |", "|---|---|---|---|---|---|"]
-    paired = {(p["scenario"], p["case"]): p for p in mc["paired"]}
+    paired = {(p["scenario"], p["case"]): p for p in mc["paired"] if p["against"] == mc["baseline"]}
     for row in mc["cases"]:
         cells = []
         for key in ("e_y_steady_rms", "e_psi_steady_rms"):
@@ -51,7 +51,28 @@ def monte_carlo_table(mc: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+METRIC_NAMES = {"e_y_steady_rms": "steady RMS e_y (m)", "e_psi_steady_rms": "steady RMS e_psi (rad)"}
+
+
+def verdicts_table(mc: dict[str, Any]) -> str:
+    """Each claim's verdict per scenario and metric, with the settings tried and their intervals."""
+    claims = mc.get("claims", {})
+    lines = ["A claim is supported where some setting's paired difference (case - against, "
+             "95 % interval) lies below 0, refuted where every setting's lies above 0.", "",
+             "| claim | scenario | metric | verdict | settings tried: difference [95 % interval], win rate |",
+             "|---|---|---|---|---|"]
+    for v in mc.get("verdicts", []):
+        tried = "; ".join(f"{s['case']} - {s['against']}: {_g(s['mean'])} [{_g(s['ci95'][0])}, "
+                          f"{_g(s['ci95'][1])}], {100 * s['win_rate']:.0f} % ({s['verdict']})"
+                          for s in v["settings"])
+        text = claims.get(v["claim"], {}).get("text", "")
+        metric = METRIC_NAMES.get(v["metric"], v["metric"])
+        lines.append(f"| {v['claim']}: {text} | {v['scenario']} | {metric} | **{v['verdict']}** | {tried} |")
+    return "\n".join(lines)
+
+
 def markdown(doc: dict[str, Any]) -> str:
     if "monte_carlo" in doc:
-        return monte_carlo_table(doc["monte_carlo"])
+        mc = doc["monte_carlo"]
+        return monte_carlo_table(mc) + ("\n\n" + verdicts_table(mc) if mc.get("verdicts") else "")
     return runs_table(doc)

@@ -74,28 +74,66 @@ def value(result: dict[str, Any], metric: tuple[str, str]) -> float:
     return float(result["metrics"][name][window]["rms"])
 
 
-def summarize(results: list[dict[str, Any]]) -> dict[str, Any]:
-    """Per (scenario, case) intervals; per case against the first case, paired differences."""
+def summarize(results: list[dict[str, Any]], pairs: list[tuple[str, str]] | None = None) -> dict[str, Any]:
+    """Per (scenario, case) intervals; paired differences of each (case, against) of `pairs`
+    (default: every case against the first case run) on their common draws."""
     by: dict[tuple[str, str], dict[int, dict[str, Any]]] = {}
     for r in results:
         by.setdefault((r["scenario"], r["case"]), {})[r["draw"]] = r
     cases = list(dict.fromkeys(r["case"] for r in results))
+    pairs = [(c, cases[0]) for c in cases[1:]] if pairs is None else pairs
     out: dict[str, Any] = {"baseline": cases[0], "cases": [], "paired": []}
     for (scenario, case), runs in by.items():
         row = {"scenario": scenario, "case": case}
         for metric in METRICS:
             row[f"{metric[0]}_{metric[1]}_rms"] = interval([value(runs[d], metric) for d in sorted(runs)])
         out["cases"].append(row)
-        base = by.get((scenario, cases[0]), {})
-        if case == cases[0] or not base:
-            continue
-        paired = {"scenario": scenario, "case": case, "against": cases[0]}
-        common = sorted(set(runs) & set(base))
-        for metric in METRICS:
-            diff = [value(runs[d], metric) - value(base[d], metric) for d in common]
-            key = f"{metric[0]}_{metric[1]}_rms"
-            paired[key] = {**interval(diff), "win_rate": float(np.mean([x < 0 for x in diff]))}
-        out["paired"].append(paired)
+    scenarios = list(dict.fromkeys(r["scenario"] for r in results))
+    for scenario in scenarios:
+        for case, against in pairs:
+            runs, base = by.get((scenario, case), {}), by.get((scenario, against), {})
+            common = sorted(set(runs) & set(base))
+            if not common:
+                continue
+            paired = {"scenario": scenario, "case": case, "against": against}
+            for metric in METRICS:
+                diff = [value(runs[d], metric) - value(base[d], metric) for d in common]
+                key = f"{metric[0]}_{metric[1]}_rms"
+                paired[key] = {**interval(diff), "win_rate": float(np.mean([x < 0 for x in diff]))}
+            out["paired"].append(paired)
+    return out
+
+
+VERDICT_METRICS = ("e_y_steady_rms", "e_psi_steady_rms")
+
+
+def verdict(ci95: list[float]) -> str:
+    """A paired difference (case - against; lower is better): its 95 % interval below 0 supports
+    the claim that the case is better, above 0 refutes it, across 0 shows neither."""
+    lo, hi = ci95
+    return "supported" if hi < 0 else "refuted" if lo > 0 else "not shown"
+
+
+def verdicts(summary: dict[str, Any], claims: dict[str, list[tuple[str, str]]]) -> list[dict[str, Any]]:
+    """Each claim's verdict per scenario and metric, over the settings tried (its pairs): refuted
+    only if every setting refutes it, supported if some setting does (named), else not shown."""
+    paired = {(p["scenario"], p["case"], p["against"]): p for p in summary["paired"]}
+    scenarios = list(dict.fromkeys(p["scenario"] for p in summary["paired"]))
+    out = []
+    for claim, pairs in claims.items():
+        for scenario in scenarios:
+            for metric in VERDICT_METRICS:
+                tried = [(c, a, paired[scenario, c, a][metric]) for c, a in pairs
+                         if (scenario, c, a) in paired]
+                if not tried:
+                    continue
+                each = [{"case": c, "against": a, "mean": d["mean"], "ci95": d["ci95"],
+                         "win_rate": d["win_rate"], "verdict": verdict(d["ci95"])} for c, a, d in tried]
+                kinds = [e["verdict"] for e in each]
+                overall = ("supported" if "supported" in kinds else
+                           "refuted" if all(k == "refuted" for k in kinds) else "not shown")
+                out.append({"claim": claim, "scenario": scenario, "metric": metric, "verdict": overall,
+                            "settings": each})
     return out
 
 
@@ -108,9 +146,12 @@ def table(summary: dict[str, Any]) -> str:
             c = row[key]
             cells.append(f"{c['mean']:10.3g} [{c['ci95'][0]:9.3g}, {c['ci95'][1]:9.3g}]")
         lines.append(f"{row['scenario']:10s} {row['case']:20s} {cells[0]:>34s} {cells[1]:>34s}")
-    lines.append(f"paired against {summary['baseline']} (difference of steady RMS e_y, win rate):")
+    lines.append("paired (case - against: difference of steady RMS e_y, win rate):")
     for p in summary["paired"]:
         d = p["e_y_steady_rms"]
-        lines.append(f"  {p['scenario']:10s} {p['case']:20s} {d['mean']:10.3g} "
+        lines.append(f"  {p['scenario']:10s} {p['case'] + ' - ' + p['against']:48s} {d['mean']:10.3g} "
                      f"[{d['ci95'][0]:9.3g}, {d['ci95'][1]:9.3g}]  wins {100 * d['win_rate']:5.1f} %")
+    for v in summary.get("verdicts", ()):
+        lines.append(f"claim {v['claim']}, {v['scenario']}, {v['metric']}: {v['verdict']} "
+                     f"({len(v['settings'])} setting(s))")
     return "\n".join(lines)

@@ -31,7 +31,7 @@ from autopilot.config import OPTIONS as AUTOPILOT
 from autopilot.config import ControllerSettings
 from autopilot.controllers.adaptive import AdaptiveComputedTorque, b_inv_det, nominal_parameters
 from autopilot.core import AutopilotCore
-from autopilot.launch import batch, cosim, findings, montecarlo, tasks
+from autopilot.launch import batch, claims, cosim, findings, montecarlo, tasks
 from link import signals as sig
 from link.clock import WALL
 from link.description import RUDDERS, SCENARIOS, Scenario
@@ -291,6 +291,9 @@ def parser() -> argparse.ArgumentParser:
                    help="where batched runs go: 'local' (a Dask cluster of --jobs workers, default), "
                         "'none' (this process), or a Dask scheduler's address (tcp://host:8786)")
     p.add_argument("--chunk", type=int, default=50, help="draws per batched task (default: 50)")
+    p.add_argument("--sweep", action="append", metavar="KEY=V1,V2",
+                   help="run each adaptive case at each value of a control setting (repeatable: a "
+                        "grid), e.g. gamma=0.002,0.2,20 or rules=VL,M,S,M,VL/M,S,VS,S,M")
     VEHICLE.add_to(p)  # over every scenario's own values (--dt is the study's, for both sides)
     return p
 
@@ -300,7 +303,14 @@ def selected(args: argparse.Namespace) -> list[tuple[Scenario, Case]]:
     if args.cases is not None and any(not 0 <= i < len(CASES) for i in args.cases):
         raise ValueError(f"--cases takes indices 0..{len(CASES) - 1}")
     cases = [c for i, c in enumerate(CASES) if args.cases is None or i in args.cases]
+    cases = claims.swept(cases, claims.parse_sweep(args.sweep or []), Case)
     return [(s, c) for s in scenarios for c in cases]
+
+
+def claimed_pairs(cases: list[Case]) -> list[tuple[str, str]]:
+    """Every case against the first, and each claim's pairs (claims.pairs), once each."""
+    first = [(c.label, cases[0].label) for c in cases[1:]]
+    return list(dict.fromkeys(first + [p for ps in claims.pairs(cases).values() for p in ps]))
 
 
 def run_batched(runs: list[tuple[Scenario, Case]], args: argparse.Namespace,
@@ -371,7 +381,11 @@ def main(argv: list[str] | None = None) -> int:
         draws = montecarlo.draws(args.draws, args.seed, args.spread) if args.draws else None
         results = run_all(runs, args, draws)
         wall = WALL.now() - start
-        mc = montecarlo.summarize(results) if draws else None
+        cases = list({c.label: c for _, c in runs}.values())
+        mc = montecarlo.summarize(results, claimed_pairs(cases)) if draws else None
+        if mc is not None:
+            mc["claims"] = {k: {"text": claims.CLAIMS[k], "pairs": v} for k, v in claims.pairs(cases).items()}
+            mc["verdicts"] = montecarlo.verdicts(mc, claims.pairs(cases))
         print(montecarlo.table(mc) if mc else table(results))
         plots = [] if args.no_plots or args.udp or draws else plot(results, out)
         doc = {"duration_s": args.duration, "dt_s": args.dt, "steady_from_s": STEADY_FRACTION * args.duration,
