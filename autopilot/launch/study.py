@@ -31,7 +31,7 @@ from autopilot.config import OPTIONS as AUTOPILOT
 from autopilot.config import ControllerSettings
 from autopilot.controllers.adaptive import AdaptiveComputedTorque, b_inv_det, nominal_parameters
 from autopilot.core import AutopilotCore
-from autopilot.launch import batch, claims, cosim, findings, montecarlo, tasks
+from autopilot.launch import batch, claims, cosim, findings, montecarlo, tasks, tuning
 from link import signals as sig
 from link.clock import WALL
 from link.description import RUDDERS, SCENARIOS, Scenario
@@ -291,6 +291,10 @@ def parser() -> argparse.ArgumentParser:
                    help="where batched runs go: 'local' (a Dask cluster of --jobs workers, default), "
                         "'none' (this process), or a Dask scheduler's address (tcp://host:8786)")
     p.add_argument("--chunk", type=int, default=50, help="draws per batched task (default: 50)")
+    p.add_argument("--tune-rules", action="store_true",
+                   help="search the symmetric fuzzy rule bases on the --draws (training), then judge the "
+                        "best on --held-out draws (autopilot.launch.tuning)")
+    p.add_argument("--held-out", type=int, default=100, help="held-out draws of --tune-rules (default: 100)")
     p.add_argument("--sweep", action="append", metavar="KEY=V1,V2",
                    help="run each adaptive case at each value of a control setting (repeatable: a "
                         "grid), e.g. gamma=0.002,0.2,20 or rules=VL,M,S,M,VL/M,S,VS,S,M")
@@ -305,6 +309,34 @@ def selected(args: argparse.Namespace) -> list[tuple[Scenario, Case]]:
     cases = [c for i, c in enumerate(CASES) if args.cases is None or i in args.cases]
     cases = claims.swept(cases, claims.parse_sweep(args.sweep or []), Case)
     return [(s, c) for s in scenarios for c in cases]
+
+
+def tune_rules(args: argparse.Namespace) -> tuple[list[tuple[Scenario, Case]], list[montecarlo.Draw],
+                                                 dict[str, Any]]:
+    """--tune-rules: the search on the training draws (autopilot.launch.tuning); returns the
+    held-out study's runs and draws, and the search's summary."""
+    if args.draws < 2 or args.held_out < 2:
+        raise ValueError("--tune-rules needs --draws (training) and --held-out of at least 2 each")
+    scenarios = [s for s, _ in selected(argparse.Namespace(**{**vars(args), "cases": [0], "sweep": []}))]
+    base = tuning.fixed_settings(claims.parse_sweep(args.sweep or []))
+    fixed, candidates = tuning.candidates(base, Case)
+    train = montecarlo.draws(args.draws, args.seed, args.spread)
+    results = run_batched([(s, c) for s in scenarios for c in (fixed, *candidates)], args, train)
+    j = tuning.objective(results, fixed.label)
+    found = tuning.summary(j, {"draws": args.draws, "seed": args.seed,
+                                "scenarios": [s.name for s in scenarios],
+                                "vehicle_steps": len(results) * round(args.duration / args.dt)})
+    l1, l2 = base["lambda1"], base["lambda2"]
+    fuzzy = {**base, "controller": "fuzzy_adaptive"}
+    fl = {"controller": "feedback_linearization", "lambda1": l1, "lambda2": l2}
+    judged = [Case(f"FL l={l1:g}/{l2:g}", fl),
+              Case("fixed gain", base), Case("fuzzy (paper rules)", {**fuzzy, "rule_base": "paper"}),
+              Case("fuzzy (magnitude)", {**fuzzy, "rule_base": "magnitude"}),
+              Case(f"fuzzy (tuned {found['best']})", {**fuzzy, "rules": found["best"]})]
+    print(f"tuned rules {found['best']}: J = {found['J_best']:.4g} on the training draws "
+          f"(paper {found['J_paper']:.4g}, magnitude {found['J_magnitude']:.4g}; 1 = the fixed gain)")
+    held_out = montecarlo.draws(args.held_out, args.seed + 1, args.spread)
+    return [(s, c) for s in scenarios for c in judged], held_out, found
 
 
 def claimed_pairs(cases: list[Case]) -> list[tuple[str, str]]:
@@ -379,6 +411,9 @@ def main(argv: list[str] | None = None) -> int:
         out.mkdir(parents=True, exist_ok=True)
         start = WALL.now()
         draws = montecarlo.draws(args.draws, args.seed, args.spread) if args.draws else None
+        tuned = None
+        if args.tune_rules:
+            runs, draws, tuned = tune_rules(args)
         results = run_all(runs, args, draws)
         wall = WALL.now() - start
         cases = list({c.label: c for _, c in runs}.values())
@@ -397,8 +432,12 @@ def main(argv: list[str] | None = None) -> int:
                "results": [{k: v for k, v in r.items() if k != "series"} for r in results]}
         if mc is not None:
             factors = [{"draw": d.index, "current_seed": d.current_seed, **d.factors} for d in draws or ()]
-            doc["monte_carlo"] = {"draws": args.draws, "seed": args.seed, "spread": args.spread,
+            seed = args.seed + 1 if tuned else args.seed
+            doc["monte_carlo"] = {"draws": len(draws or ()), "seed": seed, "spread": args.spread,
                                   "draw_factors": factors, **mc}
+        if tuned is not None:
+            doc["tuning"] = tuned
+            doc["vehicle_steps"] += tuned["training"]["vehicle_steps"]
         (out / "study.json").write_text(json.dumps(doc, indent=1, default=float) + "\n")
         print(f"{len(results)} runs in {wall:.1f} s wall "
               f"({doc['vehicle_steps'] / wall:,.0f} vehicle-steps/s, {doc['engine']}); outputs in {out} "
