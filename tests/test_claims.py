@@ -36,17 +36,21 @@ def test_a_sweep_pairs_each_variant_with_its_own():
 
 
 def _summary(cis: dict[str, list[float]]) -> dict:
+    """Paired differences with these intervals against a comparator whose mean is 10 (delta 0.5)."""
     paired = []
     for case, ci in cis.items():
         d = {"mean": sum(ci) / 2, "ci95": ci, "win_rate": 0.5}
         paired.append({"scenario": "s", "case": case, "against": "base", "e_y_steady_rms": d,
                        "e_psi_steady_rms": d})
-    return {"paired": paired}
+    base = {"mean": 10.0}
+    return {"paired": paired, "cases": [{"scenario": "s", "case": "base", "e_y_steady_rms": base,
+                                         "e_psi_steady_rms": base}]}
 
 
 @pytest.mark.parametrize(("cis", "expected"), [
-    ({"a": [-2.0, -1.0], "b": [1.0, 2.0]}, "supported"),  # one setting supports
-    ({"a": [1.0, 2.0], "b": [0.5, 3.0]}, "refuted"),  # every setting refutes
+    ({"a": [-2.0, -1.0], "b": [1.0, 2.0]}, "supported"),  # one setting better by more than delta
+    ({"a": [1.0, 2.0], "b": [-0.4, 3.0]}, "refuted"),  # none can be better by delta (0.5)
+    ({"a": [-0.3, -0.1]}, "refuted"),  # better, surely, but by less than delta: a claim of "better" fails
     ({"a": [1.0, 2.0], "b": [-1.0, 3.0]}, "not shown"),  # one refutes, one shows neither
     ({"a": [-1.0, 1.0]}, "not shown"),
 ])
@@ -54,6 +58,7 @@ def test_the_verdict_rule(cis, expected):
     (row, _) = montecarlo.verdicts(_summary(cis), {"2": [(c, "base") for c in cis]})
     assert row["verdict"] == expected and row["scenario"] == "s" and row["metric"] == "e_y_steady_rms"
     assert [s["case"] for s in row["settings"]] == list(cis)
+    assert all(s["delta"] == 0.5 for s in row["settings"])
 
 
 @pytest.mark.parametrize(("flag", "says"), [("nope=1", "--sweep takes KEY=V1,V2"),

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from autopilot.launch import montecarlo
+
 
 def _g(x: float) -> str:
     return f"{x:.2g}"
@@ -55,13 +57,16 @@ METRIC_NAMES = {"e_y_steady_rms": "steady RMS e_y (m)", "e_psi_steady_rms": "ste
 
 
 def verdicts_table(mc: dict[str, Any]) -> str:
-    """Each claim's verdict per scenario and metric, with the settings tried and their intervals."""
+    """Each claim's verdict per scenario and metric, with the settings tried and their intervals;
+    the verdicts are computed here from the stored intervals (montecarlo.verdicts: one rule)."""
     claims = mc.get("claims", {})
-    lines = ["A claim is supported where some setting's paired difference (case - against, "
-             "95 % interval) lies below 0, refuted where every setting's lies above 0.", "",
+    pairs = {k: [tuple(p) for p in v["pairs"]] for k, v in claims.items()}
+    lines = [f"A claim (the case is better) is supported where some setting's paired difference "
+             f"(case - against, 95 % interval) lies below -delta, refuted where every setting's lies "
+             f"above -delta; delta = {100 * montecarlo.EFFECT:g} % of the comparator's mean.", "",
              "| claim | scenario | metric | verdict | settings tried: difference [95 % interval], win rate |",
              "|---|---|---|---|---|"]
-    for v in mc.get("verdicts", []):
+    for v in montecarlo.verdicts(mc, pairs):
         tried = "; ".join(f"{s['case']} - {s['against']}: {_g(s['mean'])} [{_g(s['ci95'][0])}, "
                           f"{_g(s['ci95'][1])}], {100 * s['win_rate']:.0f} % ({s['verdict']})"
                           for s in v["settings"])
@@ -74,5 +79,5 @@ def verdicts_table(mc: dict[str, Any]) -> str:
 def markdown(doc: dict[str, Any]) -> str:
     if "monte_carlo" in doc:
         mc = doc["monte_carlo"]
-        return monte_carlo_table(mc) + ("\n\n" + verdicts_table(mc) if mc.get("verdicts") else "")
+        return monte_carlo_table(mc) + ("\n\n" + verdicts_table(mc) if mc.get("claims") else "")
     return runs_table(doc)

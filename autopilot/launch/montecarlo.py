@@ -105,19 +105,24 @@ def summarize(results: list[dict[str, Any]], pairs: list[tuple[str, str]] | None
 
 
 VERDICT_METRICS = ("e_y_steady_rms", "e_psi_steady_rms")
+EFFECT = 0.05  # the smallest improvement a claim of "better" is held to: 5 % of the comparator's mean
 
 
-def verdict(ci95: list[float]) -> str:
-    """A paired difference (case - against; lower is better): its 95 % interval below 0 supports
-    the claim that the case is better, above 0 refutes it, across 0 shows neither."""
+def verdict(ci95: list[float], delta: float) -> str:
+    """A paired difference (case - against; lower is better) against the claim "the case is better
+    by at least delta": its 95 % interval below -delta supports it, above -delta refutes it (the
+    data exclude an improvement that large: worse, equal, or better by less), across shows neither."""
     lo, hi = ci95
-    return "supported" if hi < 0 else "refuted" if lo > 0 else "not shown"
+    return "supported" if hi < -delta else "refuted" if lo > -delta else "not shown"
 
 
 def verdicts(summary: dict[str, Any], claims: dict[str, list[tuple[str, str]]]) -> list[dict[str, Any]]:
-    """Each claim's verdict per scenario and metric, over the settings tried (its pairs): refuted
-    only if every setting refutes it, supported if some setting does (named), else not shown."""
+    """Each claim's verdict per scenario and metric, over the settings tried (its pairs): supported
+    if some setting supports it (named), refuted only if every setting refutes it, else not shown.
+    delta is EFFECT times the comparator's mean in that scenario."""
     paired = {(p["scenario"], p["case"], p["against"]): p for p in summary["paired"]}
+    means = {(c["scenario"], c["case"], m): c[m]["mean"]
+             for c in summary.get("cases", []) for m in VERDICT_METRICS}
     scenarios = list(dict.fromkeys(p["scenario"] for p in summary["paired"]))
     out = []
     for claim, pairs in claims.items():
@@ -127,8 +132,12 @@ def verdicts(summary: dict[str, Any], claims: dict[str, list[tuple[str, str]]]) 
                          if (scenario, c, a) in paired]
                 if not tried:
                     continue
-                each = [{"case": c, "against": a, "mean": d["mean"], "ci95": d["ci95"],
-                         "win_rate": d["win_rate"], "verdict": verdict(d["ci95"])} for c, a, d in tried]
+                each = []
+                for c, a, d in tried:
+                    delta = EFFECT * abs(means.get((scenario, a, metric), 0.0))
+                    each.append({"case": c, "against": a, "mean": d["mean"], "ci95": d["ci95"],
+                                 "delta": delta, "win_rate": d["win_rate"],
+                                 "verdict": verdict(d["ci95"], delta)})
                 kinds = [e["verdict"] for e in each]
                 overall = ("supported" if "supported" in kinds else
                            "refuted" if all(k == "refuted" for k in kinds) else "not shown")
