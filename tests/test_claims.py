@@ -35,16 +35,18 @@ def test_a_sweep_pairs_each_variant_with_its_own():
     assert rules == [("rules", ["VL,M,S,M,VL", "S,M,L,M,S"])]
 
 
-def _summary(cis: dict[str, list[float]]) -> dict:
-    """Paired differences with these intervals against a comparator whose mean is 10 (delta 0.5)."""
+def _summary(cis: dict[str, list[float]], lost: tuple[str, ...] = ()) -> dict:
+    """Paired differences with these intervals against a comparator whose mean is 10 (delta 0.5);
+    the cases named in `lost` left the task on one draw."""
     paired = []
     for case, ci in cis.items():
         d = {"mean": sum(ci) / 2, "ci95": ci, "win_rate": 0.5}
         paired.append({"scenario": "s", "case": case, "against": "base", "e_y_steady_rms": d,
                        "e_psi_steady_rms": d})
     base = {"mean": 10.0}
-    return {"paired": paired, "cases": [{"scenario": "s", "case": "base", "e_y_steady_rms": base,
-                                         "e_psi_steady_rms": base}]}
+    rows = [{"scenario": "s", "case": c, "lost": int(c in lost), "e_y_steady_rms": base,
+             "e_psi_steady_rms": base} for c in ("base", *cis)]
+    return {"paired": paired, "cases": rows}
 
 
 @pytest.mark.parametrize(("cis", "expected"), [
@@ -59,6 +61,18 @@ def test_the_verdict_rule(cis, expected):
     assert row["verdict"] == expected and row["scenario"] == "s" and row["metric"] == "e_y_steady_rms"
     assert [s["case"] for s in row["settings"]] == list(cis)
     assert all(s["delta"] == 0.5 for s in row["settings"])
+
+
+def test_a_setting_where_a_law_left_the_task_does_not_count():
+    cis = {"a": [-2.0, -1.0], "b": [1.0, 2.0]}
+    (row, _) = montecarlo.verdicts(_summary(cis, lost=("a",)), {"2": [(c, "base") for c in cis]})
+    assert row["verdict"] == "refuted"  # a's support does not count: a lost a draw
+    assert [s["verdict"] for s in row["settings"]] == ["excluded", "refuted"]
+    (row, _) = montecarlo.verdicts(_summary(cis, lost=("base",)), {"2": [(c, "base") for c in cis]})
+    assert row["verdict"] == "no reasonable setting"
+    run = {"metrics": {"finite": True, "e_y": {"steady": {"rms": 0.2}}}}
+    assert montecarlo.lost(run) and not montecarlo.lost({"metrics": {"finite": True,
+                                                                    "e_y": {"steady": {"rms": 0.05}}}})
 
 
 @pytest.mark.parametrize(("flag", "says"), [("nope=1", "--sweep takes KEY=V1,V2"),

@@ -56,20 +56,24 @@ def monte_carlo_table(mc: dict[str, Any]) -> str:
 METRIC_NAMES = {"e_y_steady_rms": "steady RMS e_y (m)", "e_psi_steady_rms": "steady RMS e_psi (rad)"}
 
 
-def verdicts_table(mc: dict[str, Any]) -> str:
+def verdicts_table(mc: dict[str, Any], results: list[dict[str, Any]] | None = None) -> str:
     """Each claim's verdict per scenario and metric, with the settings tried and their intervals;
     the verdicts are computed here from the stored intervals (montecarlo.verdicts: one rule)."""
     claims = mc.get("claims", {})
     pairs = {k: [tuple(p) for p in v["pairs"]] for k, v in claims.items()}
+    if results is not None:  # the summary again from the runs, by today's rules (the draws lost)
+        mc = montecarlo.summarize(results, [(p["case"], p["against"]) for p in mc["paired"]])
     lines = [f"A claim (the case is better) is supported where some setting's paired difference "
              f"(case - against, 95 % interval) lies below -delta, refuted where every setting's lies "
-             f"above -delta; delta = {100 * montecarlo.EFFECT:g} % of the comparator's mean.", "",
+             f"above -delta; delta = {100 * montecarlo.EFFECT:g} % of the comparator's mean. A setting "
+             f"where either law left the task on some draw (steady RMS e_y over "
+             f"{montecarlo.LOST_M:g} m, or not finite) is excluded.", "",
              "| claim | scenario | metric | verdict | settings tried: difference [95 % interval], win rate |",
              "|---|---|---|---|---|"]
     for v in montecarlo.verdicts(mc, pairs):
         tried = "; ".join(f"{s['case']} - {s['against']}: {_g(s['mean'])} [{_g(s['ci95'][0])}, "
-                          f"{_g(s['ci95'][1])}], {100 * s['win_rate']:.0f} % ({s['verdict']})"
-                          for s in v["settings"])
+                          f"{_g(s['ci95'][1])}], {100 * s['win_rate']:.0f} % ({s['verdict']}"
+                          + (f": {s['lost']} draws lost)" if s["lost"] else ")") for s in v["settings"])
         text = claims.get(v["claim"], {}).get("text", "")
         metric = METRIC_NAMES.get(v["metric"], v["metric"])
         lines.append(f"| {v['claim']}: {text} | {v['scenario']} | {metric} | **{v['verdict']}** | {tried} |")
@@ -79,5 +83,6 @@ def verdicts_table(mc: dict[str, Any]) -> str:
 def markdown(doc: dict[str, Any]) -> str:
     if "monte_carlo" in doc:
         mc = doc["monte_carlo"]
-        return monte_carlo_table(mc) + ("\n\n" + verdicts_table(mc) if mc.get("claims") else "")
+        table = verdicts_table(mc, doc["results"]) if mc.get("claims") else ""
+        return monte_carlo_table(mc) + ("\n\n" + table if table else "")
     return runs_table(doc)

@@ -26,6 +26,7 @@ from link.coefficients import PAPER, Coefficients
 RIGID = ("m", "I_z", "x_G")  # known from the hull's weighing: not drawn
 HYDRO = tuple(name for name in PAPER.as_dict() if name not in RIGID)
 METRICS = (("e_y", "steady"), ("e_psi", "steady"), ("e_y", "all"), ("e_psi", "all"))
+LOST_M = 0.1  # m: a run whose steady RMS e_y exceeds this (or that is not finite) has left the task
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,9 +75,15 @@ def value(result: dict[str, Any], metric: tuple[str, str]) -> float:
     return float(result["metrics"][name][window]["rms"])
 
 
+def lost(result: dict[str, Any]) -> bool:
+    """Whether a run left the task: not finite, or steady RMS e_y above LOST_M."""
+    e_y = value(result, ("e_y", "steady"))
+    return not (result["metrics"].get("finite", True) and math.isfinite(e_y) and e_y <= LOST_M)
+
+
 def summarize(results: list[dict[str, Any]], pairs: list[tuple[str, str]] | None = None) -> dict[str, Any]:
-    """Per (scenario, case) intervals; paired differences of each (case, against) of `pairs`
-    (default: every case against the first case run) on their common draws."""
+    """Per (scenario, case) intervals and the draws lost (left the task); paired differences of
+    each (case, against) of `pairs` (default: every case against the first) on their common draws."""
     by: dict[tuple[str, str], dict[int, dict[str, Any]]] = {}
     for r in results:
         by.setdefault((r["scenario"], r["case"]), {})[r["draw"]] = r
@@ -84,7 +91,8 @@ def summarize(results: list[dict[str, Any]], pairs: list[tuple[str, str]] | None
     pairs = [(c, cases[0]) for c in cases[1:]] if pairs is None else pairs
     out: dict[str, Any] = {"baseline": cases[0], "cases": [], "paired": []}
     for (scenario, case), runs in by.items():
-        row = {"scenario": scenario, "case": case}
+        row: dict[str, Any] = {"scenario": scenario, "case": case,
+                               "lost": sum(lost(runs[d]) for d in runs)}
         for metric in METRICS:
             row[f"{metric[0]}_{metric[1]}_rms"] = interval([value(runs[d], metric) for d in sorted(runs)])
         out["cases"].append(row)
@@ -117,12 +125,14 @@ def verdict(ci95: list[float], delta: float) -> str:
 
 
 def verdicts(summary: dict[str, Any], claims: dict[str, list[tuple[str, str]]]) -> list[dict[str, Any]]:
-    """Each claim's verdict per scenario and metric, over the settings tried (its pairs): supported
-    if some setting supports it (named), refuted only if every setting refutes it, else not shown.
-    delta is EFFECT times the comparator's mean in that scenario."""
+    """Each claim's verdict per scenario and metric, over the reasonable settings tried (its pairs
+    where neither law left the task on any draw; the others are listed as excluded): supported if
+    some setting supports it (named), refuted only if every one refutes it, else not shown, or
+    "no reasonable setting". delta is EFFECT times the comparator's mean in that scenario."""
     paired = {(p["scenario"], p["case"], p["against"]): p for p in summary["paired"]}
     means = {(c["scenario"], c["case"], m): c[m]["mean"]
              for c in summary.get("cases", []) for m in VERDICT_METRICS}
+    gone = {(c["scenario"], c["case"]): c.get("lost", 0) for c in summary.get("cases", [])}
     scenarios = list(dict.fromkeys(p["scenario"] for p in summary["paired"]))
     out = []
     for claim, pairs in claims.items():
@@ -135,12 +145,13 @@ def verdicts(summary: dict[str, Any], claims: dict[str, list[tuple[str, str]]]) 
                 each = []
                 for c, a, d in tried:
                     delta = EFFECT * abs(means.get((scenario, a, metric), 0.0))
+                    left = gone.get((scenario, c), 0) + gone.get((scenario, a), 0)
                     each.append({"case": c, "against": a, "mean": d["mean"], "ci95": d["ci95"],
-                                 "delta": delta, "win_rate": d["win_rate"],
-                                 "verdict": verdict(d["ci95"], delta)})
-                kinds = [e["verdict"] for e in each]
-                overall = ("supported" if "supported" in kinds else
-                           "refuted" if all(k == "refuted" for k in kinds) else "not shown")
+                                 "delta": delta, "win_rate": d["win_rate"], "lost": left,
+                                 "verdict": "excluded" if left else verdict(d["ci95"], delta)})
+                kinds = [e["verdict"] for e in each if e["verdict"] != "excluded"]
+                overall = ("no reasonable setting" if not kinds else "supported" if "supported" in kinds
+                           else "refuted" if all(k == "refuted" for k in kinds) else "not shown")
                 out.append({"claim": claim, "scenario": scenario, "metric": metric, "verdict": overall,
                             "settings": each})
     return out
