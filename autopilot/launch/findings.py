@@ -68,21 +68,28 @@ def verdicts_table(mc: dict[str, Any], results: list[dict[str, Any]] | None = No
              f"above -delta; delta = {100 * montecarlo.EFFECT:g} % of the comparator's mean. A setting "
              f"where either law left the task on some draw (steady RMS e_y over "
              f"{montecarlo.LOST_M:g} m, or not finite) is excluded.", "",
-             "| claim | scenario | metric | verdict | settings tried: difference [95 % interval], win rate |",
-             "|---|---|---|---|---|"]
+             "| claim | scenario | metric | verdict | settings | supporting (or, if none, the best): "
+             "case - against, difference [95 % interval], win rate |", "|---|---|---|---|---|---|"]
     for v in montecarlo.verdicts(mc, pairs):
-        tried = "; ".join(f"{s['case']} - {s['against']}: {_g(s['mean'])} [{_g(s['ci95'][0])}, "
-                          f"{_g(s['ci95'][1])}], {100 * s['win_rate']:.0f} % ({s['verdict']}"
-                          + (f": {s['lost']} draws lost)" if s["lost"] else ")") for s in v["settings"])
-        text = claims.get(v["claim"], {}).get("text", "")
+        counted = [s for s in v["settings"] if s["verdict"] != "excluded"]
+        shown = [s for s in counted if s["verdict"] == "supported"] or sorted(
+            counted, key=lambda s: s["ci95"][1] / max(s["delta"], 1e-300))[:1]
+        cell = "; ".join(f"{s['case']} - {s['against']}: {_g(s['mean'])} [{_g(s['ci95'][0])}, "
+                         f"{_g(s['ci95'][1])}], {100 * s['win_rate']:.0f} %" for s in shown)
+        excluded = len(v["settings"]) - len(counted)
+        tried = f"{len(v['settings'])}" + (f" ({excluded} excluded)" if excluded else "")
         metric = METRIC_NAMES.get(v["metric"], v["metric"])
-        lines.append(f"| {v['claim']}: {text} | {v['scenario']} | {metric} | **{v['verdict']}** | {tried} |")
+        lines.append(f"| {v['claim']} | {v['scenario']} | {metric} | **{v['verdict']}** | {tried} | {cell} |")
     return "\n".join(lines)
+
+
+def claims_legend(mc: dict[str, Any]) -> str:
+    return "\n".join(f"- Claim {k}: {v['text']}." for k, v in mc.get("claims", {}).items())
 
 
 def markdown(doc: dict[str, Any]) -> str:
     if "monte_carlo" in doc:
         mc = doc["monte_carlo"]
-        table = verdicts_table(mc, doc["results"]) if mc.get("claims") else ""
+        table = claims_legend(mc) + "\n\n" + verdicts_table(mc, doc["results"]) if mc.get("claims") else ""
         return monte_carlo_table(mc) + ("\n\n" + table if table else "")
     return runs_table(doc)
