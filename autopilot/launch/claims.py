@@ -74,23 +74,28 @@ def _value(text: str) -> Any:
 
 
 def swept(cases: Sequence[Any], grid: list[tuple[str, list[Any]]], make: Any) -> list[Any]:
-    """Each adaptive case once per point of the grid (labelled by it); FL cases unchanged.
-    `make(label, control)` builds a case; every variant's settings are validated here."""
+    """Each adaptive case once per point of the grid (labelled by it); FL cases unchanged; the
+    fixed-gain law takes only the points' other settings (a fuzzy-only key does not change it).
+    `make(label, control)` builds a case; every variant's law is built once here, to refuse early."""
     if not grid:
         return list(cases)
-    out = []
+    out: dict[str, Any] = {}
     for case in cases:
-        if case.settings.controller is ControllerKind.FEEDBACK_LINEARIZATION:
-            out.append(case)
+        kind = case.settings.controller
+        if kind is ControllerKind.FEEDBACK_LINEARIZATION:
+            out.setdefault(case.label, case)
             continue
         for point in itertools.product(*(values for _, values in grid)):
-            changes = dict(zip((k for k, _ in grid), point, strict=True))
-            label = case.label + " " + " ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
-                                                for k, v in changes.items())
+            changes = {k: v for k, v in zip((k for k, _ in grid), point, strict=True)
+                       if kind is ControllerKind.FUZZY_ADAPTIVE or k not in FUZZY_ONLY}
+            label = " ".join([case.label, *(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                                            for k, v in changes.items())])
+            if label in out:
+                continue
             variant = make(label, {**case.control, **changes})
             try:
                 build_controller(variant.settings)  # the law refuses what it cannot run (e.g. SPR)
             except (TypeError, ValueError) as e:
                 raise SweepError(f"--sweep {label}: {e}") from None
-            out.append(variant)
-    return out
+            out[label] = variant
+    return list(out.values())
