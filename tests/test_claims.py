@@ -33,6 +33,7 @@ def test_a_sweep_pairs_each_variant_with_its_own():
                         ("fuzzy (paper rules) gamma=20", "adaptive gamma=20")]
     rules = claims.parse_sweep(["rules=VL,M,S,M,VL/S,M,L,M,S"])
     assert rules == [("rules", ["VL,M,S,M,VL", "S,M,L,M,S"])]
+    assert claims.parse_sweep(["rules=VS,VL,VL,VL,VS"]) == [("rules", ["VS,VL,VL,VL,VS"])]
 
 
 def _summary(cis: dict[str, list[float]], lost: tuple[str, ...] = ()) -> dict:

@@ -53,7 +53,7 @@ def pairs(cases: Sequence[Any]) -> dict[str, list[tuple[str, str]]]:
 
 
 def parse_sweep(texts: Sequence[str]) -> list[tuple[str, list[Any]]]:
-    """KEY=V1,V2,... (or V1/V2/... when a value holds commas, as --rules does) per --sweep."""
+    """KEY=V1,V2,... per --sweep; V1/V2/... for rules (a rule base is itself comma-separated)."""
     known = {f.name for f in dataclasses.fields(ControllerSettings)} - {"controller", "model"}
     grid = []
     for text in texts:
@@ -62,7 +62,8 @@ def parse_sweep(texts: Sequence[str]) -> list[tuple[str, list[Any]]]:
         if not sep or key not in known or not values:
             raise SweepError(f"--sweep takes KEY=V1,V2,... with KEY one of {', '.join(sorted(known))}; "
                              f"got {text!r}")
-        grid.append((key, [_value(v) for v in values.split("/" if "/" in values else ",")]))
+        sep = "/" if key == "rules" or "/" in values else ","  # a rule base is itself comma-separated
+        grid.append((key, [_value(v) for v in values.split(sep)]))
     return grid
 
 

@@ -297,7 +297,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--held-out", type=int, default=100, help="held-out draws of --tune-rules (default: 100)")
     p.add_argument("--sweep", action="append", metavar="KEY=V1,V2",
                    help="run each adaptive case at each value of a control setting (repeatable: a "
-                        "grid), e.g. gamma=0.002,0.2,20 or rules=VL,M,S,M,VL/M,S,VS,S,M")
+                        "grid), e.g. gamma=0.002,0.2,20 or rules=VL,M,S,M,VL/M,S,VS,S,M (rules: / "
+                        "between values)")
     VEHICLE.add_to(p)  # over every scenario's own values (--dt is the study's, for both sides)
     return p
 
