@@ -31,11 +31,13 @@ def runs_table(doc: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def monte_carlo_table(mc: dict[str, Any]) -> str:
+def monte_carlo_table(mc: dict[str, Any], results: list[dict[str, Any]] | None = None) -> str:
     lines = [f"{mc['draws']} paired draws (seed {mc['seed']}, model coefficients 1 +/- {mc['spread']:g}); "
              f"mean [95 % interval]; paired against {mc['baseline']}.", "",
              "| scenario | case | steady RMS e_y (m) | steady RMS e_psi (rad) | difference in e_y "
-             "| win rate |", "|---|---|---|---|---|---|"]
+             "| win rate | draws lost |", "|---|---|---|---|---|---|---|"]
+    if results is not None:  # today's summary of the runs (draws lost)
+        mc = {**mc, **montecarlo.summarize(results, [(p["case"], p["against"]) for p in mc["paired"]])}
     paired = {(p["scenario"], p["case"]): p for p in mc["paired"] if p["against"] == mc["baseline"]}
     for row in mc["cases"]:
         cells = []
@@ -49,7 +51,8 @@ def monte_carlo_table(mc: dict[str, Any]) -> str:
             d = p["e_y_steady_rms"]
             diff = f"{_g(d['mean'])} [{_g(d['ci95'][0])}, {_g(d['ci95'][1])}]"
             win = f"{100 * d['win_rate']:.0f} %"
-        lines.append(f"| {row['scenario']} | {row['case']} | {cells[0]} | {cells[1]} | {diff} | {win} |")
+        lines.append(f"| {row['scenario']} | {row['case']} | {cells[0]} | {cells[1]} | {diff} | {win} "
+                     f"| {row.get('lost', '')} |")
     return "\n".join(lines)
 
 
@@ -91,5 +94,5 @@ def markdown(doc: dict[str, Any]) -> str:
     if "monte_carlo" in doc:
         mc = doc["monte_carlo"]
         table = claims_legend(mc) + "\n\n" + verdicts_table(mc, doc["results"]) if mc.get("claims") else ""
-        return monte_carlo_table(mc) + ("\n\n" + table if table else "")
+        return monte_carlo_table(mc, doc["results"]) + ("\n\n" + table if table else "")
     return runs_table(doc)
