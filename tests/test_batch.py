@@ -134,7 +134,7 @@ def _study(tmp_path, name: str, *flags: str) -> dict[str, Any]:
     assert r.returncode == 0, r.stderr
     assert "100.0 %" in r.stderr  # the progress bar reached its end
     doc = json.loads((out / "study.json").read_text())
-    assert doc["engine"] == "batched" and doc["vehicle_steps"] == 2 * 5 * 3 * 500
+    assert doc["engine"] == "batched" and doc["vehicle_steps"] == 2 * len(study.CASES) * 3 * 500
     return {k: v for k, v in doc.items() if k != "wall_s"}
 
 
@@ -147,4 +147,5 @@ def test_dask_gives_the_serial_results(tmp_path):
     with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None) as cluster:
         remote = _study(tmp_path, "remote", "--scheduler", cluster.scheduler_address)
     assert remote == serial
-    assert len(serial["results"]) == 30 and all(r["metrics"]["finite"] for r in serial["results"])
+    assert len(serial["results"]) == 2 * len(study.CASES) * 3
+    assert all(r["metrics"]["finite"] for r in serial["results"])

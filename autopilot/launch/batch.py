@@ -14,7 +14,7 @@ Like cosim, this is a launcher module: it sees the simulator (plant_sim.batch) t
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -155,10 +155,12 @@ class BatchRun:
         self.order = sorted(range(len(cores)), key=lambda i: adaptive[i])
         self.n_fixed = adaptive.count(False)
         ordered = [cores[i] for i in self.order]
-        self.groups = [(slice(0, self.n_fixed), CoreBatch(ordered[:self.n_fixed])) if self.n_fixed else None,
-                       (slice(self.n_fixed, len(cores)), CoreBatch(ordered[self.n_fixed:]))
-                       if self.n_fixed < len(cores) else None]
-        self.groups = [g for g in self.groups if g is not None]
+        cut = self.n_fixed
+        self.groups = [(part, CoreBatch(ordered[part])) for part in (slice(0, cut), slice(cut, len(cores)))
+                       if part.stop > part.start]
+        self.position = [0] * len(cores)  # where each vehicle of `tables` sits in the batch
+        for pos, i in enumerate(self.order):
+            self.position[i] = pos
         params = [plant_params(tables[i]) for i in self.order]
         self.plant = PlantBatch(params)
         self.full_scale = params[0].rudders.full_scale
@@ -172,8 +174,7 @@ class BatchRun:
         core = self.groups[-1][1]
         return core.law if self.n_fixed < self.n else None
 
-    def run(self, duration: float, progress: Callable[[int], None] | None = None,
-            keep: bool = False) -> list[dict[str, Any]]:
+    def run(self, duration: float, keep: bool = False) -> list[dict[str, Any]]:
         """The figures of metrics_of per vehicle (in the order of `tables`); `keep` also returns the
         series ("series": name -> [steps] array), for tests."""
         dt = self.plant.params.dt
@@ -196,12 +197,11 @@ class BatchRun:
                     kept[name].append(block[name])
             if estimates is not None:
                 estimates.add(p_hat, k0, stride)
-            if progress is not None:
-                progress(rows)
         out = self._results(running, estimates, t_all, dt)
         if keep:
+            series = {name: np.concatenate(kept[name]) for name in SERIES}
             for i, r in enumerate(out):
-                r["series"] = {name: np.concatenate(kept[name])[:, self.order.index(i)] for name in SERIES}
+                r["series"] = {name: x[:, self.position[i]] for name, x in series.items()}
         return out
 
     def _block(self, times: np.ndarray, law: Any, k0: int, steady_from: int,
@@ -261,7 +261,7 @@ class BatchRun:
         self._saturation(per)
         if estimates is not None:
             self._estimates(per, estimates, t_all, dt)
-        return [per[self.order.index(i)] for i in range(self.n)]
+        return [per[pos] for pos in self.position]
 
     def _saturation(self, per: list[dict[str, Any]]) -> None:
         """metrics_of's share of steps with either command at the limit (1e-9 absorbs rounding)."""
