@@ -36,7 +36,7 @@ from plant_sim.params import Current, PlantParams
 from plant_sim.plant import PlantState
 from plant_sim.publisher import odometry_of
 from plant_sim.vehicle import rudders_from_controls
-from tests.procs import run
+from tests.procs import one_line_error, run
 
 TOL = 1e-9
 DURATION = 1.5  # model s: past the start-up, through a steady window (from 0.75 s)
@@ -149,3 +149,9 @@ def test_dask_gives_the_serial_results(tmp_path):
     assert remote == serial
     assert len(serial["results"]) == 2 * len(study.CASES) * 3
     assert all(r["metrics"]["finite"] for r in serial["results"])
+
+
+def test_a_bad_scheduler_address_is_one_line():
+    r = run("autopilot.launch.study", "--draws", "2", "--duration", "0.1", "--scheduler", "nonsense")
+    assert r.returncode == 2
+    assert "--scheduler nonsense: " in one_line_error(r.stderr, "auv-compare")

@@ -45,6 +45,14 @@ class Progress:
         self.out.flush()
 
 
+def _client(client: Any, where: Any) -> Any:
+    """A Dask client of a cluster or an address; a bad address is one line naming it."""
+    try:
+        return client(where, timeout=10)
+    except (OSError, ValueError, TypeError) as e:
+        raise ValueError(f"--scheduler {where}: {e}") from None
+
+
 def run(tasks: Sequence[Task], weights: Sequence[float], labels: Sequence[str], scheduler: str = LOCAL,
         workers: int = 2) -> list[Any]:
     """Every task's result, in task order."""
@@ -63,7 +71,7 @@ def run(tasks: Sequence[Task], weights: Sequence[float], labels: Sequence[str], 
         cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
                                host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
     try:
-        with Client(cluster if cluster is not None else scheduler, timeout=10) as client:
+        with _client(Client, cluster if cluster is not None else scheduler) as client:
             futures = [client.submit(fn, *args, pure=False) for fn, args in tasks]
             index = {f.key: i for i, f in enumerate(futures)}
             results: list[Any] = [None] * len(tasks)
