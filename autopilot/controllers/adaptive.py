@@ -25,6 +25,7 @@ import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -86,7 +87,8 @@ def nominal_parameters(model: Coefficients, u: float = 1.0) -> tuple[float, ...]
 
 
 def rudders(p: Sequence[float], w1: float, v: float, r: float, psidd: float) -> tuple[float, float]:
-    """alpha = W(., psidd) p, eqs (25)-(26) (plant, p true) or (29)-(30) (control, p_hat)."""
+    """alpha = W(., psidd) p, eqs (25)-(26) (plant, p true) or (29)-(30) (control, p_hat); also over
+    arrays of vehicles (p [8, vehicles]), as b_inv_det."""
     return (p[0] * w1 + p[1] * v + p[2] * r - p[3] * psidd,
             -p[4] * w1 + p[5] * v + p[6] * r + p[7] * psidd)
 
@@ -94,6 +96,25 @@ def rudders(p: Sequence[float], w1: float, v: float, r: float, psidd: float) -> 
 def b_inv_det(p: Sequence[float]) -> float:
     """det of the estimated B^-1 u^2 = [[p1, -p4], [-p5, p8]]; det(H_hat) = this / cos psi."""
     return p[0] * p[7] - p[3] * p[4]
+
+
+def implicit_in_update(h11: Any, h12: Any, h21: Any, h22: Any, w: Any, g: Any, dt: float, c1y: Any,
+                       c1p: Any, y1: Any, y2: Any) -> tuple[Any, Any]:
+    """z = S^-1 Y_k of the semi-implicit update (AdaptiveComputedTorque), S = I + dt^2 diag(c1)
+    G Gamma G^T with G Gamma G^T = Hi diag(qa, qb) Hi^T; Hi = H_hat^-1 = [[h11, h12], [h21, h22]],
+    w the eight entries of W's rows, g diag Gamma, (y1, y2) = Y_k. Floats, or numpy arrays of
+    vehicles (w and g then [8, vehicles]: controllers.batch): the same operations either way."""
+    # qa, qb: each row of W squared, weighted by Gamma, summed in order (written out: sum()
+    # over a generator costs more than the arithmetic)
+    qa = g[0] * w[0] * w[0] + g[1] * w[1] * w[1] + g[2] * w[2] * w[2] + g[3] * w[3] * w[3]
+    qb = g[4] * w[4] * w[4] + g[5] * w[5] * w[5] + g[6] * w[6] * w[6] + g[7] * w[7] * w[7]
+    m11 = h11 * h11 * qa + h12 * h12 * qb
+    m12 = h11 * h21 * qa + h12 * h22 * qb
+    m22 = h21 * h21 * qa + h22 * h22 * qb
+    d2 = dt * dt
+    s11, s12, s21, s22 = 1.0 + d2 * c1y * m11, d2 * c1y * m12, d2 * c1p * m12, 1.0 + d2 * c1p * m22
+    det_s = s11 * s22 - s12 * s21  # >= 1: diag(c1) M is similar to a PSD matrix
+    return (s22 * y1 - s12 * y2) / det_s, (s11 * y2 - s21 * y1) / det_s
 
 
 # --- design check (KYP lemma, eqs 39-42) --------------------------------------------------------
@@ -410,7 +431,8 @@ class AdaptiveComputedTorque:
         self.regressor = w  # what this period's update saw (the study's excitation measure)
         z1, z2 = self._y1, self._y2
         if self.scheme is UpdateScheme.SEMI_IMPLICIT:
-            z1, z2 = self._implicit_in_update(h11, h12, h21, h22, w, g, dt)
+            (_, c1y), (_, c1p) = self._c
+            z1, z2 = implicit_in_update(h11, h12, h21, h22, w, g, dt, c1y, c1p, z1, z2)
         zeta_a = h11 * z1 + h21 * z2  # H_hat^-T z, one entry per row of W
         zeta_b = h12 * z1 + h22 * z2
         lo, hi = self.box.lower, self.box.upper
@@ -418,22 +440,6 @@ class AdaptiveComputedTorque:
             x = p[i] + dt * g[i] * w_i * (zeta_a if i < 4 else zeta_b)
             x = x if x > lo[i] else lo[i]  # min(hi, max(lo, x)), the projection, without two calls
             p[i] = x if x < hi[i] else hi[i]
-
-    def _implicit_in_update(self, h11: float, h12: float, h21: float, h22: float,
-                            w: tuple[float, ...], g: tuple[float, ...], dt: float) -> tuple[float, float]:
-        """z = S^-1 Y_k, S = I + dt^2 diag(c1) G Gamma G^T, G Gamma G^T = Hi diag(qa, qb) Hi^T."""
-        (_, c1y), (_, c1p) = self._c
-        # qa, qb: each row of W squared, weighted by Gamma, summed in order (written out: sum()
-        # over a generator costs more than the arithmetic)
-        qa = g[0] * w[0] * w[0] + g[1] * w[1] * w[1] + g[2] * w[2] * w[2] + g[3] * w[3] * w[3]
-        qb = g[4] * w[4] * w[4] + g[5] * w[5] * w[5] + g[6] * w[6] * w[6] + g[7] * w[7] * w[7]
-        m11 = h11 * h11 * qa + h12 * h12 * qb
-        m12 = h11 * h21 * qa + h12 * h22 * qb
-        m22 = h21 * h21 * qa + h22 * h22 * qb
-        d2 = dt * dt
-        s11, s12, s21, s22 = 1.0 + d2 * c1y * m11, d2 * c1y * m12, d2 * c1p * m12, 1.0 + d2 * c1p * m22
-        det_s = s11 * s22 - s12 * s21  # >= 1: diag(c1) M is similar to a PSD matrix
-        return (s22 * self._y1 - s12 * self._y2) / det_s, (s11 * self._y2 - s21 * self._y1) / det_s
 
     def terms(self) -> dict[str, float]:
         """Telemetry. "V" is X^T P X only: the p_tilde part of eq (36) needs the truth (lyapunov())."""

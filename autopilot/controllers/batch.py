@@ -14,12 +14,17 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from autopilot.controllers.adaptive import AdaptiveComputedTorque, UpdateScheme
-from autopilot.controllers.feedback_linearization import COS_PSI_MIN, FeedbackLinearization
+from autopilot.controllers.adaptive import (
+    AdaptiveComputedTorque,
+    UpdateScheme,
+    b_inv_det,
+    implicit_in_update,
+    rudders,
+)
+from autopilot.controllers.base import tracking_errors
+from autopilot.controllers.feedback_linearization import COS_PSI_MIN, FeedbackLinearization, outer_loop
 from autopilot.controllers.fuzzy import FuzzyAdaptiveComputedTorque, FuzzyGain
 from autopilot.reference import ReferenceSample
-
-Arrays = tuple[np.ndarray, ...]
 
 
 def _col(values: Sequence[float]) -> np.ndarray:
@@ -57,7 +62,7 @@ def _clamped_cos(psi: np.ndarray) -> np.ndarray:
 
 
 class OuterLoop:
-    """mu, nu of eqs (21)-(22) (FeedbackLinearization.outer_loop) per vehicle."""
+    """mu, nu of eqs (21)-(22) per vehicle (feedback_linearization.outer_loop over arrays)."""
 
     def __init__(self, laws: Sequence[FeedbackLinearization]) -> None:
         self.l1, self.l2 = _col([f.lambda1 for f in laws]), _col([f.lambda2 for f in laws])
@@ -65,15 +70,7 @@ class OuterLoop:
 
     def __call__(self, e_y: np.ndarray, e_ydot: np.ndarray, e_psi: np.ndarray, e_psidot: np.ndarray,
                  ref: ReferenceSample) -> tuple[np.ndarray, np.ndarray]:
-        l1, l2 = self.l1, self.l2
-        mu = ref.ydd_d - 2.0 * l1 * e_ydot - l1 * l1 * e_y
-        nu = ref.psidd_d - 2.0 * l2 * e_psidot - l2 * l2 * e_psi
-        return mu, nu
-
-
-def errors(m: MeasurementArrays, ref: ReferenceSample) -> Arrays:
-    """(e_y, e_ydot, e_psi, e_psidot) of eqs (19)-(20)."""
-    return m.y - ref.y_d, m.ydot - ref.ydot_d, m.psi - ref.psi_d, m.r - ref.psidot_d
+        return outer_loop(self.l1, self.l2, e_y, e_ydot, e_psi, e_psidot, ref)
 
 
 class FeedbackLinearizationBatch:
@@ -85,7 +82,7 @@ class FeedbackLinearizationBatch:
         self.bi = tuple(_col([getattr(f, n) for f in laws]) for n in ("_bi11", "_bi12", "_bi21", "_bi22"))
 
     def update(self, m: MeasurementArrays, ref: ReferenceSample, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        mu, nu = self.outer(*errors(m, ref), ref)
+        mu, nu = self.outer(*tracking_errors(m, ref), ref)  # type: ignore[arg-type]
         u, v, r = self.outer.u, m.v, m.r
         c, s = _clamped_cos(m.psi), np.sin(m.psi)
         a11, a12, a21, a22 = self.a
@@ -184,15 +181,13 @@ class AdaptiveBatch:
         return g
 
     def update(self, m: MeasurementArrays, ref: ReferenceSample, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        e_y, e_ydot, e_psi, e_psidot = errors(m, ref)
+        e_y, e_ydot, e_psi, e_psidot = tracking_errors(m, ref)  # type: ignore[arg-type]
         mu, nu = self.outer(e_y, e_ydot, e_psi, e_psidot, ref)
         v, r = m.v, m.r
         c = _clamped_cos(m.psi)
         vrs = v * r * np.sin(m.psi)
         p = self.p_hat
-        w1c = (mu + vrs) / c
-        alpha_s = p[0] * w1c + p[1] * v + p[2] * r - p[3] * nu  # (29)-(30)
-        alpha_b = -p[4] * w1c + p[5] * v + p[6] * r + p[7] * nu
+        alpha_s, alpha_b = rudders(p, (mu + vrs) / c, v, r, nu)  # (29)-(30)
         alpha_s, alpha_b, saturated = saturate(alpha_s, alpha_b, self.limit)
         y1 = self.c0y * e_y + self.c1y * e_ydot  # eq (35)
         y2 = self.c0p * e_psi + self.c1p * e_psidot
@@ -206,7 +201,7 @@ class AdaptiveBatch:
                y2: np.ndarray, g: np.ndarray, adapting: np.ndarray) -> None:
         """AdaptiveComputedTorque._adapt per vehicle: eq (44), semi-implicit or Euler, projected."""
         p = self.p_hat
-        det = p[0] * p[7] - p[3] * p[4]
+        det = b_inv_det(p)
         adapting = adapting & ~(np.abs(det) < self.det_min)
         self.regressing = adapting  # the vehicles whose update this period saw `regressor`
         h11, h12, h21, h22 = -p[7] * c / det, -p[3] * c / det, -p[4] / det, -p[0] / det
@@ -216,16 +211,7 @@ class AdaptiveBatch:
         self.regressor = w
         z1, z2 = y1, y2
         if self.semi_implicit:
-            q = g * w * w  # each row of W squared, weighted by Gamma; summed in order below
-            qa, qb = q[0] + q[1] + q[2] + q[3], q[4] + q[5] + q[6] + q[7]
-            m11 = h11 * h11 * qa + h12 * h12 * qb
-            m12 = h11 * h21 * qa + h12 * h22 * qb
-            m22 = h21 * h21 * qa + h22 * h22 * qb
-            d2 = dt * dt
-            s11, s12 = 1.0 + d2 * self.c1y * m11, d2 * self.c1y * m12
-            s21, s22 = d2 * self.c1p * m12, 1.0 + d2 * self.c1p * m22
-            det_s = s11 * s22 - s12 * s21
-            z1, z2 = (s22 * y1 - s12 * y2) / det_s, (s11 * y2 - s21 * y1) / det_s
+            z1, z2 = implicit_in_update(h11, h12, h21, h22, w, g, dt, self.c1y, self.c1p, y1, y2)
         zeta = np.repeat(np.stack((h11 * z1 + h21 * z2, h12 * z1 + h22 * z2)), 4, axis=0)  # H_hat^-T z
         x = p + dt * g * w * zeta
         x = np.where(x > self.lower, x, self.lower)  # the projection on the box

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from autopilot.controllers.base import GainError, Measurement, check_positive, tracking_errors
 from autopilot.reference import ReferenceSample
@@ -11,6 +12,16 @@ from link.coefficients import Coefficients
 PAPER_LAMBDA = 5.0  # 1/s, both channels: the paper's gain for this law (section IV-B)
 COS_PSI_MIN = 1e-3
 """|cos psi| floor: eq (17) divides by cos psi, singular at psi = +/-90 degrees."""
+
+
+def outer_loop(l1: Any, l2: Any, e_y: Any, e_ydot: Any, e_psi: Any, e_psidot: Any,
+               ref: ReferenceSample) -> tuple[Any, Any]:
+    """mu, nu of eqs (21)-(22), second derivatives of the reference corrected; the errors are
+    those of eqs (19)-(20) (base.tracking_errors). Floats, or numpy arrays of vehicles
+    (controllers.batch): the same operations either way."""
+    mu = ref.ydd_d - 2.0 * l1 * e_ydot - l1 * l1 * e_y
+    nu = ref.psidd_d - 2.0 * l2 * e_psidot - l2 * l2 * e_psi
+    return mu, nu
 
 
 class FeedbackLinearization:
@@ -51,12 +62,8 @@ class FeedbackLinearization:
 
     def outer_loop(self, e_y: float, e_ydot: float, e_psi: float, e_psidot: float,
                    ref: ReferenceSample) -> tuple[float, float]:
-        """mu, nu of eqs (21)-(22), second derivatives of the reference corrected; the errors are
-        those of eqs (19)-(20) (base.tracking_errors)."""
-        l1, l2 = self.lambda1, self.lambda2
-        mu = ref.ydd_d - 2.0 * l1 * e_ydot - l1 * l1 * e_y
-        nu = ref.psidd_d - 2.0 * l2 * e_psidot - l2 * l2 * e_psi
-        return mu, nu
+        """mu, nu of eqs (21)-(22) at this law's gains (outer_loop)."""
+        return outer_loop(self.lambda1, self.lambda2, e_y, e_ydot, e_psi, e_psidot, ref)
 
     def invert(self, meas: Measurement, mu: float, nu: float) -> tuple[float, float]:
         """Eqs (17)-(18): the rudder angles that give ydd = mu, psidd = nu."""
