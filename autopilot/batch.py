@@ -81,6 +81,7 @@ class CoreBatch:
         self._t_prev: float | None = None
         self._psi_prev: np.ndarray | None = None
         self.n = len(cores)
+        self._nan = np.full(self.n, math.nan)  # the accelerations of laws that take none
 
     def step(self, t: float, y: np.ndarray, psi: np.ndarray, v: np.ndarray, r: np.ndarray,
              ydot: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -90,9 +91,8 @@ class CoreBatch:
         self._t_prev = t
         psi = unwrap_yaw(psi, self._psi_prev)
         self._psi_prev = psi
-        nan = np.full(self.n, math.nan)
-        ydd = nan if self._ydd is None else self._ydd.update(ydot, dt)
-        psidd = nan if self._psidd is None else self._psidd.update(r, dt)
+        ydd = self._nan if self._ydd is None else self._ydd.update(ydot, dt)
+        psidd = self._nan if self._psidd is None else self._psidd.update(r, dt)
         alpha_s, alpha_b = self.law.update(MeasurementArrays(y, psi, v, r, ydot, ydd, psidd), ref, dt)
         alpha_s, alpha_b, _ = saturate(alpha_s, alpha_b, self.limit)
         return alpha_s, alpha_b, y - ref.y_d, psi - ref.psi_d

@@ -24,6 +24,7 @@ from autopilot import metrics
 from autopilot.batch import CoreBatch
 from autopilot.config import Settings
 from autopilot.controllers.adaptive import AdaptiveComputedTorque, nominal_parameters
+from link.description import Rudders
 from link.options import Table
 from link.transit import control_in_transit, f32, stamp_in_transit, yaw_in_transit
 from plant_sim.batch import PlantBatch
@@ -41,6 +42,11 @@ class Scoring:
     band_y: float  # m, for "time to enter"
     band_psi: float  # rad
     param_every_s: float = 1.0  # model s between samples of the parameter error
+
+
+def command_limit(rudders: Rudders) -> float:
+    """Where the study counts a command saturated: the rudders' limit, else the wire's full scale."""
+    return rudders.limit or rudders.full_scale
 
 
 class Running:
@@ -164,8 +170,7 @@ class BatchRun:
         params = [plant_params(tables[i]) for i in self.order]
         self.plant = PlantBatch(params)
         self.full_scale = params[0].rudders.full_scale
-        rudders = params[0].rudders
-        self.limit = rudders.limit or rudders.full_scale  # study._limit
+        self.limit = command_limit(params[0].rudders)
         self.scoring = scoring
         self.n = len(cores)
         self._saturated = np.zeros(self.n)  # steps with a command at the limit, per vehicle

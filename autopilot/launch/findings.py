@@ -31,13 +31,11 @@ def runs_table(doc: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def monte_carlo_table(mc: dict[str, Any], results: list[dict[str, Any]] | None = None) -> str:
+def monte_carlo_table(mc: dict[str, Any]) -> str:
     lines = [f"{mc['draws']} paired draws (seed {mc['seed']}, model coefficients 1 +/- {mc['spread']:g}); "
              f"mean [95 % interval]; paired against {mc['baseline']}.", "",
              "| scenario | case | steady RMS e_y (m) | steady RMS e_psi (rad) | difference in e_y "
              "| win rate | draws lost |", "|---|---|---|---|---|---|---|"]
-    if results is not None:  # today's summary of the runs (draws lost)
-        mc = {**mc, **montecarlo.summarize(results, [(p["case"], p["against"]) for p in mc["paired"]])}
     paired = {(p["scenario"], p["case"]): p for p in mc["paired"] if p["against"] == mc["baseline"]}
     for row in mc["cases"]:
         cells = []
@@ -59,13 +57,11 @@ def monte_carlo_table(mc: dict[str, Any], results: list[dict[str, Any]] | None =
 METRIC_NAMES = {"e_y_steady_rms": "steady RMS e_y (m)", "e_psi_steady_rms": "steady RMS e_psi (rad)"}
 
 
-def verdicts_table(mc: dict[str, Any], results: list[dict[str, Any]] | None = None) -> str:
+def verdicts_table(mc: dict[str, Any]) -> str:
     """Each claim's verdict per scenario and metric, with the settings tried and their intervals;
     the verdicts are computed here from the stored intervals (montecarlo.verdicts: one rule)."""
     claims = mc.get("claims", {})
     pairs = {k: [tuple(p) for p in v["pairs"]] for k, v in claims.items()}
-    if results is not None:  # the summary again from the runs, by today's rules (the draws lost)
-        mc = montecarlo.summarize(results, [(p["case"], p["against"]) for p in mc["paired"]])
     lines = [f"A claim (the case is better) is supported where some setting's paired difference "
              f"(case - against, 95 % interval) lies below -delta, refuted where every setting's lies "
              f"above -delta; delta = {100 * montecarlo.EFFECT:g} % of the comparator's mean. A setting "
@@ -93,6 +89,8 @@ def claims_legend(mc: dict[str, Any]) -> str:
 def markdown(doc: dict[str, Any]) -> str:
     if "monte_carlo" in doc:
         mc = doc["monte_carlo"]
-        table = claims_legend(mc) + "\n\n" + verdicts_table(mc, doc["results"]) if mc.get("claims") else ""
-        return monte_carlo_table(mc, doc["results"]) + ("\n\n" + table if table else "")
+        # the summary again from the runs, once, by today's rules (the draws lost, the verdicts)
+        mc = {**mc, **montecarlo.summarize(doc["results"], [(p["case"], p["against"]) for p in mc["paired"]])}
+        table = claims_legend(mc) + "\n\n" + verdicts_table(mc) if mc.get("claims") else ""
+        return monte_carlo_table(mc) + ("\n\n" + table if table else "")
     return runs_table(doc)

@@ -143,8 +143,7 @@ def adaptive_checks(rec: cosim.Record, core: AutopilotCore) -> dict[str, Any]:
 
 
 def _limit(tables: dict[str, Table]) -> float:
-    rudders = plant_params(tables).rudders
-    return rudders.limit or rudders.full_scale
+    return batch.command_limit(plant_params(tables).rudders)
 
 
 def evaluate(scenario: Scenario, case: Case, duration: float, dt: float,
@@ -198,18 +197,6 @@ def batch_task(scenario: Scenario, cases: list[Case], draws: list[montecarlo.Dra
 
 
 # --- output -----------------------------------------------------------------------------------
-
-
-def progress(done: int, total: int, label: str, start: float) -> None:
-    width = 30
-    filled = round(width * done / total)
-    rate = (WALL.now() - start) / max(done, 1)
-    eta = rate * (total - done)
-    sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} "
-                     f"{label[:40]:40s} eta {eta:4.0f} s")
-    sys.stderr.flush()
-    if done == total:
-        sys.stderr.write("\n")
 
 
 def table(results: list[dict[str, Any]]) -> str:
@@ -303,8 +290,12 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def selected_scenarios(args: argparse.Namespace) -> list[Scenario]:
+    return [s for s in SCENARIOS.values() if args.scenarios is None or s.name in args.scenarios]
+
+
 def selected(args: argparse.Namespace) -> list[tuple[Scenario, Case]]:
-    scenarios = [s for s in SCENARIOS.values() if args.scenarios is None or s.name in args.scenarios]
+    scenarios = selected_scenarios(args)
     if args.cases is not None and any(not 0 <= i < len(CASES) for i in args.cases):
         raise ValueError(f"--cases takes indices 0..{len(CASES) - 1}")
     cases = [c for i, c in enumerate(CASES) if args.cases is None or i in args.cases]
@@ -318,7 +309,7 @@ def tune_rules(args: argparse.Namespace) -> tuple[list[tuple[Scenario, Case]], l
     held-out study's runs and draws, and the search's summary."""
     if args.draws < 2 or args.held_out < 2:
         raise ValueError("--tune-rules needs --draws (training) and --held-out of at least 2 each")
-    scenarios = [s for s, _ in selected(argparse.Namespace(**{**vars(args), "cases": [0], "sweep": []}))]
+    scenarios = selected_scenarios(args)
     base = tuning.fixed_settings(claims.parse_sweep(args.sweep or []))
     fixed, candidates = tuning.candidates(base, Case)
     train = montecarlo.draws(args.draws, args.seed, args.spread)
@@ -340,10 +331,10 @@ def tune_rules(args: argparse.Namespace) -> tuple[list[tuple[Scenario, Case]], l
     return [(s, c) for s in scenarios for c in judged], held_out, found
 
 
-def claimed_pairs(cases: list[Case]) -> list[tuple[str, str]]:
+def paired_with(cases: list[Case], claimed: dict[str, list[tuple[str, str]]]) -> list[tuple[str, str]]:
     """Every case against the first, and each claim's pairs (claims.pairs), once each."""
     first = [(c.label, cases[0].label) for c in cases[1:]]
-    return list(dict.fromkeys(first + [p for ps in claims.pairs(cases).values() for p in ps]))
+    return list(dict.fromkeys(first + [p for ps in claimed.values() for p in ps]))
 
 
 def run_batched(runs: list[tuple[Scenario, Case]], args: argparse.Namespace,
@@ -376,11 +367,11 @@ def run_all(runs: list[tuple[Scenario, Case]], args: argparse.Namespace,
     plan = [(s, c, None, vehicle) for s, c in runs]
     if draws is not None:
         plan = [(s, case, d.index, v) for s, c in runs for d in draws for case, v in [on_draw(c, d, vehicle)]]
-    start, results = WALL.now(), []
+    progress, results = tasks.Progress(len(plan)), []
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = {pool.submit(fn, s, c, args.duration, args.dt, v): (i, s, c, d)
                    for i, (s, c, d, v) in enumerate(plan)}
-        for n, fut in enumerate(as_completed(futures), start=1):
+        for fut in as_completed(futures):
             i, s, c, d = futures[fut]
             result = fut.result()
             if d is not None:
@@ -388,7 +379,7 @@ def run_all(runs: list[tuple[Scenario, Case]], args: argparse.Namespace,
             else:
                 result["order"] = i
             results.append(result)
-            progress(n, len(plan), f"{s.name} / {c.label}" + ("" if d is None else f" / draw {d}"), start)
+            progress.advance(1, f"{s.name} / {c.label}" + ("" if d is None else f" / draw {d}"))
     results.sort(key=lambda r: r.pop("order"))
     return results
 
@@ -418,10 +409,11 @@ def main(argv: list[str] | None = None) -> int:
         results = run_all(runs, args, draws)
         wall = WALL.now() - start
         cases = list({c.label: c for _, c in runs}.values())
-        mc = montecarlo.summarize(results, claimed_pairs(cases)) if draws else None
+        claimed = claims.pairs(cases)
+        mc = montecarlo.summarize(results, paired_with(cases, claimed)) if draws else None
         if mc is not None:
-            mc["claims"] = {k: {"text": claims.CLAIMS[k], "pairs": v} for k, v in claims.pairs(cases).items()}
-            mc["verdicts"] = montecarlo.verdicts(mc, claims.pairs(cases))
+            mc["claims"] = {k: {"text": claims.CLAIMS[k], "pairs": v} for k, v in claimed.items()}
+            mc["verdicts"] = montecarlo.verdicts(mc, claimed)
         print(montecarlo.table(mc) if mc else table(results))
         plots = [] if args.no_plots or args.udp or draws else plot(results, out)
         doc = {"duration_s": args.duration, "dt_s": args.dt, "steady_from_s": STEADY_FRACTION * args.duration,

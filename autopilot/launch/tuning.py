@@ -23,9 +23,17 @@ from typing import Any
 
 import numpy as np
 
+from autopilot.controllers import fuzzy
 from autopilot.controllers.fuzzy import OUTPUT_LABELS
 
-PAPER_RULES = "VS,S,M,L,VL"  # NB -> VS ... PB -> VL (config.RULES["paper"])
+
+def as_text(rules: fuzzy.RuleBase) -> str:
+    """A rule base as --rules takes it: the outputs of NB, NS, ZE, PS, PB."""
+    return ",".join(dict(rules.rules)[label] for label in fuzzy.INPUT_LABELS)
+
+
+PAPER_RULES = as_text(fuzzy.PAPER_RULES)  # VS,S,M,L,VL
+MAGNITUDE_RULES = as_text(fuzzy.MAGNITUDE_RULES)  # VL,M,S,M,VL
 SYMMETRIC = tuple(f"{o},{i},{z},{i},{o}" for o in OUTPUT_LABELS for i in OUTPUT_LABELS for z in OUTPUT_LABELS)
 BASE = {"controller": "adaptive", "lambda1": 5.0, "lambda2": 5.0}
 
@@ -60,4 +68,4 @@ def objective(results: list[dict[str, Any]], fixed: str) -> dict[str, float]:
 def summary(j: dict[str, float], train: dict[str, Any]) -> dict[str, Any]:
     best = min(j, key=lambda c: j[c])
     return {"best": best.removeprefix("rules="), "J_best": j[best], "J_paper": j[f"rules={PAPER_RULES}"],
-            "J_magnitude": j["rules=VL,M,S,M,VL"], "objective": j, "training": train}
+            "J_magnitude": j[f"rules={MAGNITUDE_RULES}"], "objective": j, "training": train}
