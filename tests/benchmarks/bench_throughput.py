@@ -16,7 +16,13 @@ on one figure only; each figure is the median (min, max) over --runs.
    - pymavlink: pack ODOMETRY / SET_ACTUATOR_CONTROL_TARGET with pymavlink, parse with
                 parse_buffer; no project code (the floor the issue compares against);
    - codec:     the project's Endpoint and codec (link.endpoint, link.codec) with the lean
-                per-step path (link.lean) and, as `codec-pymavlink`, without it.
+                per-step path (link.lean) and, as `codec-pymavlink`, without it;
+   - pieces:    one lockstep step of the project's own per-step pieces and nothing else: the
+                vehicle side steps the default scenario's Plant and encodes its ODOMETRY, the
+                autopilot side decodes it (PymavlinkCodec, lean path), runs AutopilotCore and
+                encodes the command, which the vehicle decodes and applies. No Endpoint, no
+                dispatch, no safety checks, no tlog or recording: what `auv-hil` would run at
+                if its two programs' loops cost nothing (`hil / pieces/poll` is their share).
 2. auv-hil lockstep, the default scenario with recording and tlog (`hil`), and beside it
    the same with `--busy-wait 0` (sleeping waits), `--signing` (the cost of signing) and
    `--no-recording`. Each gives the control phase's steps/s (1 / the mean wall time between
@@ -25,7 +31,11 @@ on one figure only; each figure is the median (min, max) over --runs.
    then beside --load CPU-bound processes (as root, both also with `--rt-priority`): the
    vehicle's step-start lateness (jitter), state-to-command latency and missed steps
    (plant_sim.timing), and the CPU the two processes used per wall second (what busy waiting
-   costs).
+   costs). Beside each, the same conditions for a bare loop (`floor`): two Python processes,
+   one sending a datagram at each 1 ms deadline (asleep until the busy wait before it, then
+   polling, as the vehicle does), the other answering at once; a step is missed when the
+   answer has not come by the next deadline. It has no work at all, so what it misses is the
+   machine's (the host's scheduling), not the project's.
 4. Controllers: each law's step as the autopilot pays it (tests/benchmarks/bench_controllers.py).
 5. --profile: one auv-hil run with each child under cProfile, each side's top functions.
 
@@ -71,7 +81,7 @@ CONTROLS = (0.1, -0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 COV_UNKNOWN = [math.nan] + [0.0] * 20  # as link.codec sends it (trailing zeros truncated)
 WAITS = {"sleep": 0.0, "poll": BUSY_S}
 PINGPONGS = ("udp/sleep", "udp/poll", "pymavlink/sleep", "pymavlink/poll",
-             "codec-pymavlink/poll", "codec/poll")
+             "codec-pymavlink/poll", "codec/poll", "pieces/poll")
 HIL_VARIANTS: dict[str, list[str]] = {
     "hil": [], "hil --busy-wait 0": ["--busy-wait", "0"], "hil --signing": ["--signing"],
     "hil --no-recording": ["--no-recording"],
@@ -126,7 +136,7 @@ def serve(kind: str, busy: float) -> None:
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind((HOST, 0))
     print(f"port {s.getsockname()[1]}", flush=True)
-    answer = _udp_answer() if kind == "udp" else _pymavlink_answer()
+    answer = {"udp": _udp_answer, "pymavlink": _pymavlink_answer, "pieces": _pieces_answer}[kind]()
     while True:
         got = s.recvfrom(65535) if select.select([s], [], [], SERVER_IDLE_S)[0] else None
         if got is None:
@@ -156,6 +166,24 @@ def _pymavlink_answer() -> Callable[[bytes], bytes | None]:
         out = mav.set_actuator_control_target_encode(od.time_usec, 0, 1, 1, list(CONTROLS)).pack(mav)
         mav.seq = (mav.seq + 1) & 0xFF
         return out
+
+    return answer
+
+
+def _pieces_answer() -> Callable[[bytes], bytes | None]:
+    """The autopilot's per-step pieces: decode ODOMETRY, measure, the law, encode the command."""
+    from autopilot.core import measurement_from_odometry
+    from autopilot.launch.cosim import CoSimulation, tables_for
+
+    sim, codec = CoSimulation(tables_for()), PymavlinkCodec(1, 191)
+    core, act = sim.core, sim.act
+
+    def answer(data: bytes) -> bytes | None:
+        for rx in codec.decode(data, True):
+            if type(rx.msg) is m.Odometry:
+                alpha = core.step(measurement_from_odometry(rx.msg))
+                return codec.encode(act.command(rx.time_usec, *alpha))
+        return None
 
     return answer
 
@@ -240,7 +268,31 @@ def codec_client(port: int, busy: float, lean: bool) -> Client:
     return run
 
 
+def pieces_client(port: int, busy: float) -> Client:
+    """The vehicle's per-step pieces: its state's ODOMETRY out; the command in, applied, a step."""
+    from autopilot.launch.cosim import DEPTH_M, CoSimulation, tables_for
+    from plant_sim.vehicle import odometry_of, rudders_from_controls
+
+    sim, codec = CoSimulation(tables_for()), PymavlinkCodec(1, 1)
+    plant, full_scale = sim.plant, sim.full_scale
+
+    def request(_i: int) -> bytes:
+        return codec.encode(odometry_of(plant.state(accelerations=False), DEPTH_M))
+
+    def check(reply: bytes) -> bool:
+        got = codec.decode(reply, True)
+        alpha = rudders_from_controls(got[0].msg.controls, full_scale) if got else None
+        if alpha is None:
+            return False
+        plant.step(alpha)
+        return True
+
+    return socket_client(port, busy, request, check)
+
+
 def make_client(kind: str, port: int, busy: float) -> Client:
+    if kind == "pieces":
+        return pieces_client(port, busy)
     if kind == "udp":
         payload = b"\0" * wire_sizes()[0]
         return socket_client(port, busy, lambda _i: payload, lambda _r: True)
@@ -326,6 +378,7 @@ def realtime(seconds: float, load: int, timeout: float) -> None:
             continue
         with burners(n):
             s = hil_run(seconds, ["--mode", "realtime", *extra], timeout)
+            floor = rt_floor_run(seconds, int(extra[1]) if extra else 0)
         t = s["vehicle"]["timing"]
         late, lat = t.get("lateness", {}), t.get("latency", {})
         print(f"  {label}: steps {s['vehicle']['steps']}, missed {t.get('missed_steps')}, "
@@ -334,6 +387,53 @@ def realtime(seconds: float, load: int, timeout: float) -> None:
               f"p99 {lat.get('p99_us')} max {lat.get('max_us')} us; "
               f"CPU {s['cpu_s'] / s['command_wall_s']:.2f} s per wall s (both processes and the launcher); "
               f"RMS e_y {s['e_y']['all']['rms']:.3g} m")
+        print(f"    floor, the same conditions: missed {floor['missed']} of {floor['steps']}, "
+              f"lateness p50 {floor['p50_us']:.0f} p99 {floor['p99_us']:.0f} max {floor['max_us']:.0f} us")
+
+
+def rt_floor_run(seconds: float, priority: int) -> dict[str, Any]:
+    """The bare real-time loop (see the module's doc) in a child process: its figures."""
+    cmd = [sys.executable, __file__, "--rt-floor", repr(seconds), "--rt-floor-priority", str(priority)]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=seconds + 60, check=True)
+    return json.loads(out.stdout.splitlines()[-1])
+
+
+def rt_floor(seconds: float, priority: int) -> None:
+    """A sender stepping at 1 kHz as the vehicle waits for its deadlines, and an echo child; the
+    figures as one JSON line. Both under SCHED_FIFO `priority` when it is not 0."""
+    if priority:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))  # the child inherits it
+    period, steps = 1e-3, round(seconds / 1e-3)
+    sender, echo = (socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2))
+    for s in (sender, echo):
+        s.bind((HOST, 0))
+    sender.connect(echo.getsockname())
+    echo.connect(sender.getsockname())
+    child = os.fork()
+    if child == 0:
+        with contextlib.suppress(BaseException):
+            while (data := await_datagram(echo, SERVER_IDLE_S, BUSY_S)) is not None:
+                echo.send(data[:55])
+        os._exit(0)
+    payload, late, missed, answered = bytes(242), [], 0, True
+    start = time.perf_counter()
+    for k in range(steps):
+        due = start + (k + 1) * period
+        while (now := time.perf_counter()) < due:
+            left = due - now
+            readable = select.select([sender], [], [], max(left - BUSY_S, 0.0) if left > BUSY_S else 0)[0]
+            if readable:
+                sender.recv(65535)
+                answered = True
+        late.append(now - due)
+        missed += not answered
+        answered = False
+        sender.send(payload)
+    sender.close()
+    os.waitpid(child, 0)
+    late.sort()
+    print(json.dumps({"steps": steps, "missed": missed, "p50_us": late[steps // 2] * 1e6,
+                      "p99_us": late[int(steps * 0.99)] * 1e6, "max_us": late[-1] * 1e6}))
 
 
 # ---- profile --------------------------------------------------------------------------------------------
@@ -433,7 +533,12 @@ def main() -> None:
                     help="comma-separated parts to run")
     ap.add_argument("--serve", help=argparse.SUPPRESS)
     ap.add_argument("--busy", type=float, default=0.0, help=argparse.SUPPRESS)
+    ap.add_argument("--rt-floor", type=float, default=0.0, help=argparse.SUPPRESS)
+    ap.add_argument("--rt-floor-priority", type=int, default=0, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.rt_floor:
+        rt_floor(args.rt_floor, args.rt_floor_priority)
+        return
     if args.serve:
         serve(args.serve, args.busy)
         return
@@ -467,6 +572,7 @@ def report(rates: dict[str, list[float]], hils: dict[str, list[dict[str, Any]]])
     for name, runs in hils.items():
         print_hil_detail(name, runs)
     pairs = [("hil", "pymavlink/poll"), ("hil", "pymavlink/sleep"), ("hil", "udp/poll"), ("hil", "udp/sleep"),
+             ("hil", "pieces/poll"), ("pieces/poll", "pymavlink/poll"),
              ("codec/poll", "pymavlink/poll"), ("codec/poll", "codec-pymavlink/poll"),
              ("hil --signing", "hil"), ("hil --busy-wait 0", "hil"), ("hil --no-recording", "hil")]
     shown = [f"{a} / {b} {med[a] / med[b]:.3f}" for a, b in pairs if a in med and b in med and med[b] > 0]
