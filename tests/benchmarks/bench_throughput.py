@@ -37,7 +37,9 @@ on one figure only; each figure is the median (min, max) over --runs.
    answer has not come by the next deadline. It has no work at all, so what it misses is the
    machine's (the host's scheduling), not the project's.
 4. Controllers: each law's step as the autopilot pays it (tests/benchmarks/bench_controllers.py).
-5. --profile: one auv-hil run with each child under cProfile, each side's top functions.
+5. --profile: one auv-hil run with each child under cProfile, each side's top functions
+   (cProfile inflates Python calls; tests/benchmarks/phases.py times each side's phases
+   without it).
 
 Ratios are of medians measured in this run; absolute figures drift with the machine.
 """

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -96,7 +97,7 @@ def run(duration: float, extra: list[str], timeout: float) -> tuple[dict, dict[s
         site, run_dir = Path(d) / "site", Path(d) / "run"
         site.mkdir()
         (site / "sitecustomize.py").write_text(SITECUSTOMIZE)
-        env = {**__import__("os").environ, "PYTHONPATH": str(site), "AUV_PHASES_DIR": d}
+        env = {**os.environ, "PYTHONPATH": str(site), "AUV_PHASES_DIR": d}
         cmd = [sys.executable, "-m", "autopilot.launch.hil", "--duration", repr(duration),
                "--run-dir", str(run_dir), "--timeout", repr(timeout), *extra]
         proc = subprocess.run(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
@@ -104,7 +105,8 @@ def run(duration: float, extra: list[str], timeout: float) -> tuple[dict, dict[s
         if proc.returncode != 0:
             raise SystemExit(f"auv-hil exited with {proc.returncode}: {proc.stderr.strip()[-400:]}")
         summary = json.loads((run_dir / "summary.json").read_text())
-        sides = {side: json.loads((Path(d) / f"{side}.json").read_text()) for side in ("autopilot", "plant_sim")}
+        sides = {side: json.loads((Path(d) / f"{side}.json").read_text())
+                 for side in ("autopilot", "plant_sim")}
         return summary, sides
 
 
