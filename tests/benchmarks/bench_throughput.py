@@ -135,10 +135,10 @@ def serve(kind: str, busy: float) -> None:
     if kind == "codec" or kind == "codec-pymavlink":
         _serve_codec(kind == "codec", busy)
         return
+    answer = {"udp": _udp_answer, "pymavlink": _pymavlink_answer, "pieces": _pieces_answer}[kind]()
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind((HOST, 0))
-    print(f"port {s.getsockname()[1]}", flush=True)
-    answer = {"udp": _udp_answer, "pymavlink": _pymavlink_answer, "pieces": _pieces_answer}[kind]()
+    print(f"port {s.getsockname()[1]}", flush=True)  # ready: the first reply is not held up by imports
     while True:
         got = s.recvfrom(65535) if select.select([s], [], [], SERVER_IDLE_S)[0] else None
         if got is None:
