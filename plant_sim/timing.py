@@ -7,7 +7,9 @@ Per step (float64 arrays, 8 bytes a step each):
 - work (lockstep): from that command's arrival to the next state sent: the vehicle's step.
 - lateness (realtime): how long after its scheduled time a step began (its jitter).
 - missed (realtime): steps taken, armed and out of failsafe, before the command answering
-  the previous state had come, so the rudders held an older command for one more step.
+  the previous state had come, so the rudders held an older command for one more step. A
+  profile without stamps (DO_SET_ACTUATOR, DO_SET_SERVO, RC override) answers with the first
+  command after the state.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ class StepTiming:
         self._sent_at = 0.0
         self._answered = True
         self._arrived: float | None = None
+        self._commanding = False  # a command obeyed since arming: from then on, one is due every step
 
     def published(self, stamp: int, now: float) -> None:
         if self._arrived is not None:
@@ -54,16 +57,29 @@ class StepTiming:
 
     def obeyed(self, stamp: int, now: float) -> None:
         """A command obeyed, stamped `stamp`, arrived at `now`."""
-        if stamp == self._stamp and not self._answered:
+        if stamp == self._stamp:
+            self._answer(now)
+
+    def obeyed_unstamped(self, now: float) -> None:
+        """A command without a stamp (a COMMAND_LONG, an RC override) obeyed at `now`: the first
+        since the newest state went out is taken as its answer, all a vehicle can know of it."""
+        self._answer(now)
+
+    def _answer(self, now: float) -> None:
+        self._commanding = True
+        if not self._answered:
             self._answered = True
             self.latency.append(now - self._sent_at)
             self._arrived = now
 
     def started(self, late: float, controlled: bool) -> None:
         """Realtime: a step begins `late` s after its scheduled time; `controlled`: armed and
-        not in failsafe, so a command was due."""
+        not in failsafe. A command is due once the controller's first was obeyed (PX4's offboard
+        setpoints are refused for the first second, until the mode is engaged)."""
         self.lateness.append(late)
-        if controlled and not self._answered:
+        if not controlled:
+            self._commanding = False
+        elif self._commanding and not self._answered:
             self.missed += 1
 
     def summary(self) -> dict[str, Any]:

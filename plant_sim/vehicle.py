@@ -452,6 +452,7 @@ class Vehicle:
                     return
                 alpha[i] = m.from_normalized(self.servos[i].normalized(ch), self.full_scale) or 0.0
         self.rc = ((alpha[0], alpha[1]), now + self.rc_timeout)
+        self.timing.obeyed_unstamped(now)
         self.accepted_targets += 1
 
     def _apply_unstamped(self, alpha: tuple[float, float], controls: tuple[float, float], now: float) -> int:
@@ -465,6 +466,7 @@ class Vehicle:
             self.gate.refused["wrong_mode"] += 1
             return m.MAV_RESULT_TEMPORARILY_REJECTED
         self.command = alpha
+        self.timing.obeyed_unstamped(now)
         if any(c > 1.0 or c < -1.0 for c in controls):
             self.gate.refused["clamped"] += 1
         self.accepted_targets += 1

@@ -98,12 +98,34 @@ def _hil(tmp_path: Path, name: str, *args: str) -> tuple[dict, dict]:
     return json.loads((d / "summary.json").read_text()), json.loads((d / "vehicle_summary.json").read_text())
 
 
+ATTEMPTS = 3  # real-time runs of one configuration, until one the machine did not disturb
+
+
+def _undisturbed_hil(tmp_path: Path, name: str, *args: str) -> tuple[dict, dict]:
+    """A real-time run in which every step had its command in time and no state was skipped.
+
+    A stall of either process on a busy machine (up to 121 ms seen beside two CPU-bound
+    processes) leaves the rudders on an old command for a few steps, and once took this test's
+    rc-override run to 4.3e-3 m against 2.4e-3 (the bounds below hold for a loop that kept its
+    rate, which is what they are about). The vehicle counts such steps (timing's missed steps)
+    and the autopilot the states it skipped: a run with either is run again."""
+    seen = []
+    for i in range(ATTEMPTS):
+        s, v = _hil(tmp_path, f"{name}-{i}", *args)
+        missed, skipped = v["timing"]["missed_steps"], s["safety"]["refused"].get("skipped", 0)
+        if missed == 0 and skipped == 0:
+            return s, v
+        seen.append(f"{missed} missed, {skipped} skipped")
+    pytest.fail(f"{name}: the machine disturbed all {ATTEMPTS} real-time runs ({'; '.join(seen)})")
+
+
 @pytest.mark.parametrize(("flavor", "profile", "mode"), [
     ("px4", "do-set-actuator", "OFFBOARD"), ("ardupilot", "do-set-servo", "GUIDED"),
     ("ardupilot", "rc-override", "MANUAL")])
 def test_each_profile_drives_its_flavor_as_well_as_target_drives_generic(tmp_path, flavor, profile, mode):
-    base, _ = _hil(tmp_path, "target", "--flavor", "generic", "--actuator", "target")
-    s, v = _hil(tmp_path, profile, "--flavor", flavor, "--actuator", profile, "--max-resolution", "1")
+    base, _ = _undisturbed_hil(tmp_path, "target", "--flavor", "generic", "--actuator", "target")
+    s, v = _undisturbed_hil(tmp_path, profile, "--flavor", flavor, "--actuator", profile,
+                            "--max-resolution", "1")
     rms, rms0 = s["e_y"]["steady"]["rms"], base["e_y"]["steady"]["rms"]
     e_psi = s["e_psi"]["steady"]["rms"]
     print(f"\n{profile} on {flavor}: steady RMS e_y {rms:.4g} m, e_psi {e_psi:.4g} rad; "

@@ -84,15 +84,29 @@ def test_step_timing_known_answers():
     assert s["work"]["count"] == 1 and math.isclose(s["work"]["p50_us"], 100_000.0, rel_tol=1e-9)
     realtime = StepTiming(lockstep=False)
     realtime.published(1000, 0.0)
-    realtime.started(0.0002, controlled=True)  # no answer yet: missed
+    realtime.started(0.0002, controlled=True)  # armed, but no command obeyed yet: none was due
     realtime.published(2000, 0.001)
     realtime.obeyed(2000, 0.0015)
     realtime.started(0.0001, controlled=True)
     realtime.published(3000, 0.002)
+    realtime.started(0.0, controlled=True)  # no answer: missed
+    realtime.published(4000, 0.003)
     realtime.started(0.0, controlled=False)  # disarmed: nothing was due
+    realtime.published(5000, 0.004)
+    realtime.started(0.0, controlled=True)  # armed again, no command obeyed since: none was due
     r = realtime.summary()
     assert r["missed_steps"] == 1 and "work" not in r
-    assert r["lateness"]["count"] == 3 and math.isclose(r["lateness"]["max_us"], 200.0)
+    assert r["lateness"]["count"] == 5 and math.isclose(r["lateness"]["max_us"], 200.0)
+    unstamped = StepTiming(lockstep=False)  # DO_SET_SERVO, RC override: the first command answers
+    unstamped.published(1000, 0.0)
+    unstamped.obeyed_unstamped(0.0003)  # taken as the answer to state 1000
+    unstamped.obeyed_unstamped(0.0004)  # the second rudder's: the state was answered already
+    unstamped.started(0.0, controlled=True)
+    unstamped.published(2000, 0.001)
+    unstamped.started(0.0, controlled=True)  # nothing came: missed
+    u = unstamped.summary()
+    assert u["missed_steps"] == 1 and u["latency"]["count"] == 1
+    assert math.isclose(u["latency"]["p50_us"], 300.0, rel_tol=1e-9)
 
 
 def test_the_send_queue_sends_at_most_one_signal_a_call_and_loses_nothing(tmp_path: Path):
