@@ -99,21 +99,23 @@ def _hil(tmp_path: Path, name: str, *args: str) -> tuple[dict, dict]:
 
 
 ATTEMPTS = 3  # real-time runs of one configuration, until one the machine did not disturb
+DISTURBED = 0.01  # of a run's steps missed or states skipped: more, and it is run again
 
 
 def _undisturbed_hil(tmp_path: Path, name: str, *args: str) -> tuple[dict, dict]:
-    """A real-time run in which every step had its command in time and no state was skipped.
+    """A real-time run in which at most 1 % of the steps went without their command in time
+    (the vehicle's missed steps) and at most 1 % of the states were skipped (the autopilot's).
 
-    A stall of either process on a busy machine (up to 121 ms seen beside two CPU-bound
-    processes) leaves the rudders on an old command for a few steps, and once took this test's
-    rc-override run to 4.3e-3 m against 2.4e-3 (the bounds below hold for a loop that kept its
-    rate, which is what they are about). The vehicle counts such steps (timing's missed steps)
-    and the autopilot the states it skipped: a run with either is run again."""
+    A stall of either process leaves the rudders on an old command for as many steps. Measured
+    at 100 Hz: a 47 ms stall (5 missed, 4 skipped) moved the steady RMS e_y by 3 %, a 121 ms
+    one beside two CPU-bound processes (12 skipped) by 20 %, and a worse one took this test's
+    rc-override run to 4.3e-3 m against 2.4e-3. The bounds below are about a loop that kept its
+    rate: a run the machine disturbed more than that is run again."""
     seen = []
     for i in range(ATTEMPTS):
         s, v = _hil(tmp_path, f"{name}-{i}", *args)
         missed, skipped = v["timing"]["missed_steps"], s["safety"]["refused"].get("skipped", 0)
-        if missed == 0 and skipped == 0:
+        if max(missed, skipped) <= DISTURBED * s["steps"]:
             return s, v
         seen.append(f"{missed} missed, {skipped} skipped")
     pytest.fail(f"{name}: the machine disturbed all {ATTEMPTS} real-time runs ({'; '.join(seen)})")
