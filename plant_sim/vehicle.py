@@ -54,7 +54,7 @@ from plant_sim.station import Station
 from plant_sim.timing import StepTiming
 
 __all__ = ["REFUSALS", "Mode", "PlantDivergedError", "TelemetryKind", "Trace", "Vehicle", "VehicleConfig",
-           "odometry_of", "rudders_from_controls", "stamp_us"]
+           "odometry_of", "rudders_from_controls"]
 
 log = logging.getLogger(__name__)
 REANCHOR_BEHIND_S = 0.25  # realtime: further behind the wall clock than this, stop catching up
@@ -149,11 +149,6 @@ class VehicleConfig:
     def the_telemetry(self) -> TelemetryKind:
         """What goes out every step: the flavor's, or for generic the --telemetry chosen."""
         return self.telemetry if self.flavor == "generic" else self.the_flavor.telemetry
-
-
-def stamp_us(k: int, dt: float) -> int:
-    """time_usec of step k of a vehicle that booted at model time 0 (the in-process study)."""
-    return round(k * dt * 1e6)
 
 
 def rudders_from_controls(controls: tuple[float, ...], full_scale: float) -> tuple[float, float] | None:

@@ -23,7 +23,7 @@ from link.description import SCENARIOS
 from link.options import Table, merge
 from plant_sim.config import plant_params
 from plant_sim.plant import Plant, PlantState
-from plant_sim.vehicle import odometry_of, rudders_from_controls, stamp_us
+from plant_sim.vehicle import odometry_of, rudders_from_controls
 
 DEPTH_M = 5.0  # the vehicle's default depth (VehicleConfig.depth): the same ODOMETRY bytes
 RECORDED = (sig.T, sig.E_Y, sig.E_PSI, sig.ALPHA_S_CMD, sig.ALPHA_B_CMD)  # from the autopilot's trace row
@@ -67,19 +67,34 @@ class CoSimulation:
         self.measure = measure
         self._vehicle, self._autopilot = PymavlinkCodec(1, 1), PymavlinkCodec(1, 191)
         self._estimates = isinstance(self.core.controller, AdaptiveComputedTorque)
+        self._state: PlantState | None = None  # the last published, for `measure`
 
     def step(self) -> None:
-        plant, dt = self.plant, self.plant.params.dt
-        state = plant.state()
-        od = self._autopilot.decode(self._vehicle.encode(odometry_of(state, DEPTH_M)))[0].msg
-        meas = measurement_from_odometry(od)
+        self.apply(self.answer(self.publish()))
+
+    # A step's three pieces, each side's own: tests/benchmarks/bench_throughput.py runs them in
+    # two processes over UDP (its `pieces` ping-pong), with nothing of the programs around them.
+    def publish(self) -> bytes:
+        """The vehicle's state out: its ODOMETRY datagram."""
+        # accelerations only for a `measure` that reads them: ODOMETRY carries none
+        self._state = self.plant.state(accelerations=self.measure is not None)
+        return self._vehicle.encode(odometry_of(self._state, DEPTH_M))
+
+    def answer(self, data: bytes) -> bytes:
+        """The autopilot's step: an ODOMETRY datagram in, its command datagram out, stamped
+        with the state's time_usec (`measure`, if any, is given the state publish() took)."""
+        rx = self._autopilot.decode(data)[0]
+        meas = measurement_from_odometry(rx.msg)
         if self.measure is not None:
-            meas = self.measure(meas, state)
-        alpha = self.core.step(meas)
-        cmd = self._vehicle.decode(self._autopilot.encode(self.act.command(stamp_us(plant.k, dt), *alpha)))[0]
-        applied = rudders_from_controls(cmd.msg.controls, self.full_scale)
+            assert self._state is not None
+            meas = self.measure(meas, self._state)
+        return self._autopilot.encode(self.act.command(rx.time_usec, *self.core.step(meas)))
+
+    def apply(self, data: bytes) -> None:
+        """The vehicle's step under the command datagram `data`."""
+        applied = rudders_from_controls(self._vehicle.decode(data)[0].msg.controls, self.full_scale)
         assert applied is not None  # the controllers never command NaN (tested)
-        plant.step(applied)
+        self.plant.step(applied)
 
     def run(self, duration: float) -> Record:
         """`duration` model s of steps, recorded."""

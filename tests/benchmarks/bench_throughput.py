@@ -173,21 +173,11 @@ def _pymavlink_answer() -> Callable[[bytes], bytes | None]:
 
 
 def _pieces_answer() -> Callable[[bytes], bytes | None]:
-    """The autopilot's per-step pieces: decode ODOMETRY, measure, the law, encode the command."""
-    from autopilot.core import measurement_from_odometry
+    """The autopilot's per-step pieces (CoSimulation.answer): decode ODOMETRY, measure, the law,
+    encode the command."""
     from autopilot.launch.cosim import CoSimulation, tables_for
 
-    sim, codec = CoSimulation(tables_for()), PymavlinkCodec(1, 191)
-    core, act = sim.core, sim.act
-
-    def answer(data: bytes) -> bytes | None:
-        for rx in codec.decode(data, True):
-            if type(rx.msg) is m.Odometry:
-                alpha = core.step(measurement_from_odometry(rx.msg))
-                return codec.encode(act.command(rx.time_usec, *alpha))
-        return None
-
-    return answer
+    return CoSimulation(tables_for()).answer
 
 
 def _serve_codec(lean: bool, busy: float) -> None:
@@ -271,25 +261,17 @@ def codec_client(port: int, busy: float, lean: bool) -> Client:
 
 
 def pieces_client(port: int, busy: float) -> Client:
-    """The vehicle's per-step pieces: its state's ODOMETRY out; the command in, applied, a step."""
-    from autopilot.launch.cosim import DEPTH_M, CoSimulation, tables_for
-    from plant_sim.vehicle import odometry_of, rudders_from_controls
+    """The vehicle's per-step pieces (CoSimulation.publish and apply): its state's ODOMETRY out;
+    the command in, applied, a step."""
+    from autopilot.launch.cosim import CoSimulation, tables_for
 
-    sim, codec = CoSimulation(tables_for()), PymavlinkCodec(1, 1)
-    plant, full_scale = sim.plant, sim.full_scale
-
-    def request(_i: int) -> bytes:
-        return codec.encode(odometry_of(plant.state(accelerations=False), DEPTH_M))
+    sim = CoSimulation(tables_for())
 
     def check(reply: bytes) -> bool:
-        got = codec.decode(reply, True)
-        alpha = rudders_from_controls(got[0].msg.controls, full_scale) if got else None
-        if alpha is None:
-            return False
-        plant.step(alpha)
+        sim.apply(reply)  # raises on anything but a command
         return True
 
-    return socket_client(port, busy, request, check)
+    return socket_client(port, busy, lambda _i: sim.publish(), check)
 
 
 def make_client(kind: str, port: int, busy: float) -> Client:
@@ -328,13 +310,16 @@ def hil_command(run_dir: str, duration: float, extra: list[str], timeout: float)
             "--timeout", repr(timeout), *extra]
 
 
-def hil_run(duration: float, extra: list[str], timeout: float) -> dict[str, Any]:
-    """One auv-hil run: summary.json, the vehicle's summary, the command's wall s and CPU s."""
+def hil_run(duration: float, extra: list[str], timeout: float, cwd: Path | None = None,
+            env: dict[str, str] | None = None) -> dict[str, Any]:
+    """One auv-hil run (from the tree at `cwd`, in `env`; both by default this process's):
+    summary.json, the vehicle's summary, the command's wall s and CPU s."""
     with tempfile.TemporaryDirectory() as d:
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         proc = subprocess.run(hil_command(d, duration, extra, timeout), stdout=subprocess.DEVNULL,
-                              stderr=subprocess.PIPE, text=True, timeout=timeout + 30, check=False)
+                              stderr=subprocess.PIPE, text=True, timeout=timeout + 30, check=False,
+                              cwd=cwd, env=env)
         wall = time.perf_counter() - t0
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         if proc.returncode != 0:
