@@ -14,13 +14,14 @@ the same bit for bit, or the script says so and exits 1.
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import statistics
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+from bench_throughput import hil_run  # the benchmarks' one auv-hil launcher (this directory)
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("link", "plant_sim", "autopilot")
@@ -50,13 +51,7 @@ def compiled_copy(dest: Path) -> None:
 
 
 def hil(tree: Path, duration: float) -> dict:
-    with tempfile.TemporaryDirectory() as d:
-        cmd = [sys.executable, "-m", "autopilot.launch.hil", "--duration", repr(duration), "--run-dir", d]
-        proc = subprocess.run(cmd, cwd=tree, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                              timeout=600, check=False)
-        if proc.returncode != 0:
-            raise SystemExit(f"auv-hil in {tree} exited with {proc.returncode}: {proc.stderr.strip()[-400:]}")
-        return json.loads((Path(d) / "summary.json").read_text())
+    return hil_run(duration, [], 600.0, cwd=tree)
 
 
 def main() -> None:

@@ -21,10 +21,10 @@ import argparse
 import json
 import os
 import statistics
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
+
+from bench_throughput import hil_run  # the benchmarks' one auv-hil launcher (this directory)
 
 SITECUSTOMIZE = r'''
 import atexit, json, os, time
@@ -94,17 +94,11 @@ if _out and _side in ("autopilot", "plant_sim"):
 
 def run(duration: float, extra: list[str], timeout: float) -> tuple[dict, dict[str, dict[str, list[float]]]]:
     with tempfile.TemporaryDirectory() as d:
-        site, run_dir = Path(d) / "site", Path(d) / "run"
+        site = Path(d) / "site"
         site.mkdir()
         (site / "sitecustomize.py").write_text(SITECUSTOMIZE)
         env = {**os.environ, "PYTHONPATH": str(site), "AUV_PHASES_DIR": d}
-        cmd = [sys.executable, "-m", "autopilot.launch.hil", "--duration", repr(duration),
-               "--run-dir", str(run_dir), "--timeout", repr(timeout), *extra]
-        proc = subprocess.run(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                              timeout=timeout + 30, check=False)
-        if proc.returncode != 0:
-            raise SystemExit(f"auv-hil exited with {proc.returncode}: {proc.stderr.strip()[-400:]}")
-        summary = json.loads((run_dir / "summary.json").read_text())
+        summary = hil_run(duration, extra, timeout, env=env)
         sides = {side: json.loads((Path(d) / f"{side}.json").read_text())
                  for side in ("autopilot", "plant_sim")}
         return summary, sides
