@@ -11,19 +11,19 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from autopilot import preflight
 from autopilot.config import OPTIONS, Settings
-from autopilot.core import AutopilotCore
-from autopilot.loop import ControlLoop
-from autopilot.summary import format_summary, tracking_summary, write_summary
-from link.clock import WALL
-from link.description import add_preset_arguments, layered
-from link.endpoint import Endpoint
-from link.process import EXIT_OK, ControlLostError, OneLineParser, Stop, run_main, settle_heap
-from link.signing import add_signing_args, signing_from
+from autopilot.control.core import AutopilotCore
+from autopilot.recording.summary import format_summary, tracking_summary, write_summary
+from autopilot.runtime import preflight
+from autopilot.runtime.loop import ControlLoop
+from link.description.scenarios import add_preset_arguments, layered
+from link.program.clock import WALL
+from link.program.process import EXIT_OK, ControlLostError, OneLineParser, Stop, run_main, settle_heap
+from link.wire.endpoint import Endpoint
+from link.wire.signing import add_signing_args, signing_from
 
 if TYPE_CHECKING:
-    from autopilot.telemetry import Telemetry
+    from autopilot.recording.rerun_stream import Telemetry
 
 
 def default_run_dir() -> Path:
@@ -100,7 +100,7 @@ def finish(settings: Settings, run_dir: Path, loop: ControlLoop, wall: float) ->
 def open_telemetry(args: argparse.Namespace, run_dir: Path) -> Telemetry:
     # Imported here, once the link is open: rerun's import takes 0.7 s, and a vehicle's
     # heartbeat sent meanwhile waits in the bound socket instead of being refused.
-    from autopilot.telemetry import Telemetry
+    from autopilot.recording.rerun_stream import Telemetry
 
     rrd = None if args.no_recording else run_dir / "autopilot.rrd"
     tel = Telemetry(rrd, spawn_viewer=args.viewer, connect_url=args.viewer_url,
@@ -119,7 +119,9 @@ def main(argv: list[str] | None = None) -> int:
         with Endpoint(args.connect, args.system, args.component, tlog=args.tlog, signing=signing_from(args),
                       faults=settings.faults, stop=stop, wait=settings.wait) as link:
             if args.dry_run:  # nothing recorded, nothing armed
-                from autopilot.telemetry import Telemetry as NoRecording  # (rerun's import: only now)
+                from autopilot.recording.rerun_stream import (
+                    Telemetry as NoRecording,  # (rerun's import: only now)
+                )
 
                 dry_run(ControlLoop(settings.loop, core, settings.actuation(), link, NoRecording(None),
                                  scale=settings.scale))
@@ -138,7 +140,7 @@ def dry_run(loop: ControlLoop) -> None:
     """--dry-run: what the vehicle is, its telemetry and the profile; no arming. Exit 3 if the
     pre-flight check would refuse the run."""
     loop.wait_for_vehicle()
-    lines, problem = preflight.survey(loop)
+    lines, problem = preflight.survey(loop.session)
     print(preflight.as_text(lines, problem), flush=True)
     if problem is not None:
         raise ControlLostError(problem)

@@ -1,4 +1,4 @@
-"""The autopilot's configuration, declared once (link.options): the controller, the run, the
+"""The autopilot's configuration, declared once (link.config.options): the controller, the run, the
 loop, the vehicle's rudders and the link's faults; and what is built from it.
 
 Every flag of auv-autopilot, every key of its config file and every line of its --help comes
@@ -13,7 +13,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from autopilot.actuation import Actuation, ActuatorConfig
+from autopilot.control.core import AutopilotCore
+from autopilot.control.estimation import AccelerationEstimator
 from autopilot.controllers.adaptive import (
     PAPER_GAMMA,
     PAPER_LAMBDA1,
@@ -40,15 +41,15 @@ from autopilot.controllers.fuzzy import (
     Triangle,
 )
 from autopilot.controllers.fuzzy import RuleBase as FuzzyRules
-from autopilot.core import AutopilotCore
-from autopilot.estimation import AccelerationEstimator
-from autopilot.loop import LoopConfig
-from autopilot.reference import REFERENCES, ReferenceName
-from link.coefficients import PAPER, Coefficients, overridden
-from link.description import RUDDERS, SCALE, Rudders, Scale
-from link.endpoint import WAIT, WaitConfig
-from link.faults import FAULTS, FaultSpec, faults_from
-from link.options import OptionError, Options, Section, Table, build, opt
+from autopilot.guidance.reference import REFERENCES, ReferenceName
+from autopilot.runtime.actuation import Actuation, ActuatorConfig
+from autopilot.runtime.loop import LoopConfig
+from link.config.options import OptionError, Options, Section, Table, build, opt
+from link.description.coefficients import PAPER, Coefficients, overridden
+from link.description.rudders import RUDDERS, Rudders
+from link.description.scale import SCALE, Scale
+from link.wire.endpoint import WAIT, WaitConfig
+from link.wire.faults import FAULTS, FaultSpec, faults_from
 
 
 class ConfigError(OptionError):

@@ -8,7 +8,7 @@ HEARTBEAT; its states are its ODOMETRY, or (ArduPilot) LOCAL_POSITION_NED with t
 ATTITUDE. Where the log holds the controller's stamped commands (SET_ACTUATOR_CONTROL_TARGET,
 whose time_usec is the state it answered), the states replayed are exactly the ones it
 controlled, and run time starts at the first of them, as in the live run
-(autopilot.timebase); otherwise every state is replayed from the first. Per state: y, psi
+(autopilot.runtime.timebase); otherwise every state is replayed from the first. Per state: y, psi
 (unwrapped as the live core does), and against `--reference` y_d, psi_d, e_y, e_psi; the
 commanded rudders (alpha_*_cmd, rad, from the controls times `--full-scale`) and the actual
 ones (alpha_s, alpha_b from ACTUATOR_OUTPUT_STATUS); the path on the map; STATUSTEXT as events.
@@ -22,16 +22,18 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from autopilot.core import measurement_from_ned, measurement_from_odometry, unwrap_yaw
-from autopilot.loop import VEHICLE_TYPES, printable
-from autopilot.reference import REFERENCES, Reference, ReferenceName
-from autopilot.timebase import TimeBase
-from link import messages as m
+from autopilot.control.core import measurement_from_ned, measurement_from_odometry, unwrap_yaw
+from autopilot.guidance.reference import REFERENCES, Reference, ReferenceName
+from autopilot.runtime.loop import printable
+from autopilot.runtime.session import VEHICLE_TYPES
+from autopilot.runtime.timebase import TimeBase
 from link import signals as sig
-from link.codec import PymavlinkCodec
-from link.description import NONDIMENSIONAL, RUDDER_PRESETS, WIRE_FULL_SCALE_RAD, Scale
-from link.process import EXIT_OK, OneLineParser, Stop, run_main
-from link.tlog import read_tlog
+from link.description.rudders import RUDDER_PRESETS, WIRE_FULL_SCALE_RAD
+from link.description.scale import NONDIMENSIONAL, Scale
+from link.program.process import EXIT_OK, OneLineParser, Stop, run_main
+from link.wire import messages as m
+from link.wire.codec import PymavlinkCodec
+from link.wire.tlog import read_tlog
 
 MAP_EVERY = 10  # states between path points, as the live recorder's default
 
@@ -106,7 +108,7 @@ def controlled(log: Log) -> list[Sample]:
 
 def replay(log: Log, tel: object, reference: Reference | None, full_scale: float, dt: float = 1e-3,
            scale: Scale = NONDIMENSIONAL) -> int:
-    """Log the samples into `tel` (autopilot.telemetry.Telemetry) as the live recorder does, in
+    """Log the samples into `tel` (autopilot.recording.rerun_stream.Telemetry) as the live recorder does, in
     the model's units (lengths over L, times over L/U) as the live autopilot records them."""
     samples = controlled(log)
     L, T = scale.length, scale.time
@@ -161,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
 
     def body(stop: Stop) -> int:
-        from autopilot.telemetry import Telemetry  # rerun's import takes 0.7 s: not for --help
+        from autopilot.recording.rerun_stream import Telemetry  # rerun's import takes 0.7 s: not for --help
 
         full_scale = args.full_scale or RUDDER_PRESETS.get(args.rudders or "", {}).get("full_scale",
                                                                                         WIRE_FULL_SCALE_RAD)

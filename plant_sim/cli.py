@@ -11,13 +11,13 @@ import contextlib
 import sys
 from pathlib import Path
 
-from link.description import add_preset_arguments, layered
-from link.endpoint import Endpoint
-from link.process import EXIT_OK, OneLineParser, Stop, run_main, settle_heap
-from link.signing import add_signing_args, signing_from
+from link.description.scenarios import add_preset_arguments, layered
+from link.program.process import EXIT_OK, OneLineParser, Stop, run_main, settle_heap
+from link.wire.endpoint import Endpoint
+from link.wire.signing import add_signing_args, signing_from
 from plant_sim.config import OPTIONS, Settings
-from plant_sim.plant import Plant
-from plant_sim.vehicle import Vehicle
+from plant_sim.firmware.vehicle import Vehicle
+from plant_sim.model.plant import Plant
 
 # PX4 SITL's convention (ROMFS px4-rc.mavlink): the offboard API link sends to 14540, the
 # ground station's to 14550 (QGroundControl and MAVProxy listen there).

@@ -1,4 +1,4 @@
-"""The simulated vehicle's configuration, declared once (link.options): how it runs, the
+"""The simulated vehicle's configuration, declared once (link.config.options): how it runs, the
 plant, its rudders (the vehicle description both sides read) and the link's faults."""
 
 from __future__ import annotations
@@ -7,12 +7,13 @@ import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-from link.description import RUDDERS, SCALE, Rudders, Scale
-from link.endpoint import WAIT, WaitConfig
-from link.faults import FAULTS, FaultSpec, faults_from
-from link.options import Options, Section, Table, build
-from plant_sim.params import PlantParams
-from plant_sim.vehicle import VehicleConfig
+from link.config.options import Options, Section, Table, build
+from link.description.rudders import RUDDERS, Rudders
+from link.description.scale import SCALE, Scale
+from link.wire.endpoint import WAIT, WaitConfig
+from link.wire.faults import FAULTS, FaultSpec, faults_from
+from plant_sim.firmware.vehicle import VehicleConfig
+from plant_sim.model.params import PlantParams
 
 VEHICLE = Section("vehicle", VehicleConfig)
 PLANT = Section("plant", PlantParams)
@@ -39,7 +40,7 @@ class Settings:
 def plant_params(tables: Mapping[str, Table]) -> PlantParams:
     """The plant of the `plant` and `rudders` tables, in the model's units: the rudders' rate
     (rad/s) and lag (s) are the vehicle's, in SI, and become rad per model s and model s by the
-    `scale` table's L / U (link.description.Scale); angles are the same in both."""
+    `scale` table's L / U (link.description.scale.Scale); angles are the same in both."""
     rudders = build(Rudders, tables.get("rudders"), "rudders")
     T = build(Scale, tables.get("scale"), "scale").time
     if T != 1.0:

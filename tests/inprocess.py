@@ -1,18 +1,18 @@
 """In-process closed loop for tests that feeds the controller the plant's exact float64 state.
 
 (The loop through the wire codec, which must equal a UDP run step for step, is the study's
-`autopilot.launch.cosim`.)
+`autopilot.study.cosim`.)
 """
 
 from __future__ import annotations
 
 import math
 
+from autopilot.control.core import AutopilotCore
 from autopilot.controllers.base import Controller, Measurement
-from autopilot.core import AutopilotCore
-from autopilot.reference import Reference
-from plant_sim.params import PlantParams
-from plant_sim.plant import Plant
+from autopilot.guidance.reference import Reference
+from plant_sim.model.params import PlantParams
+from plant_sim.model.plant import Plant
 
 
 def exact_measurement(plant: Plant) -> Measurement:

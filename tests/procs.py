@@ -6,7 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from link.transport import free_port
+from link.wire.transport import free_port
 
 __all__ = ["REPO", "LineWatcher", "free_port", "one_line_error", "program", "reap", "run", "start"]
 REPO = Path(__file__).resolve().parent.parent

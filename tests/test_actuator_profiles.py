@@ -1,4 +1,4 @@
-"""The actuator profiles (autopilot.actuation): what each puts on the wire, what is refused, and
+"""The actuator profiles (autopilot.runtime.actuation): what each puts on the wire, what is refused, and
 each driving the matching vehicle flavor in real time as well as `target` drives `generic`.
 
 The real-time runs: auv-hil (two OS processes over loopback UDP) at 100 Hz for 8 s of the
@@ -18,9 +18,9 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.actuation import Actuation, ActuatorConfig, Profile
-from link import messages as m
-from link.options import OptionError
+from autopilot.runtime.actuation import Actuation, ActuatorConfig, Profile
+from link.config.options import OptionError
+from link.wire import messages as m
 from tests.procs import one_line_error, run
 
 NAN = math.nan

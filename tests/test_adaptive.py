@@ -36,8 +36,8 @@ from autopilot.controllers.adaptive import (
 from autopilot.controllers.base import Errors, GainError, Measurement
 from autopilot.controllers.feedback_linearization import FeedbackLinearization
 from autopilot.controllers.fuzzy import FuzzyAdaptiveComputedTorque
-from autopilot.reference import PAPER_REFERENCE, Reference, SineReference
-from link.coefficients import PAPER, Coefficients
+from autopilot.guidance.reference import PAPER_REFERENCE, Reference, SineReference
+from link.description.coefficients import PAPER, Coefficients
 
 P_TRUE = nominal_parameters(PAPER)
 PSI0 = math.radians(30.0)

@@ -23,7 +23,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from link.signing import write_key
+from link.wire.signing import write_key
 from tests.harness import intrude, states_answered
 from tests.procs import free_port
 from tests.recordings import tlog_messages
@@ -102,7 +102,7 @@ def test_senders_on_16_ports_cannot_push_the_vehicle_out_of_the_peers(tmp_path, 
 
 def test_the_pinned_vehicle_stays_whoever_else_is_heard():
     """The transport alone: pinned by ids, the vehicle's address outlives any number of others."""
-    from link.transport import MAX_PEERS, UdpTransport
+    from link.wire.transport import MAX_PEERS, UdpTransport
 
     t = UdpTransport("udpin:127.0.0.1:0", "127.0.0.1", 0, listen=True)
     try:
@@ -124,9 +124,9 @@ def test_the_pinned_vehicle_stays_whoever_else_is_heard():
 
 def test_only_frames_that_pass_signing_make_a_peer():
     """The codec says which frames it accepted: the endpoint remembers only their senders."""
-    from link import messages as m
-    from link.endpoint import Endpoint
-    from link.signing import SigningConfig
+    from link.wire import messages as m
+    from link.wire.endpoint import Endpoint
+    from link.wire.signing import SigningConfig
 
     key = bytes(range(32))
     port = free_port()
@@ -219,8 +219,8 @@ def test_a_spoofed_disarm_is_rearmed_once_with_rearm(tmp_path, pair):
 def test_restart_evidence_on_the_simulated_clock():
     """In process, exact: a genuine restart (the old time base silent, a disarmed heartbeat) is
     taken at its 5th state; 5 spoofed older states in a burst between two genuine states are not."""
-    from link import messages as m
-    from link.clock import SimClock
+    from link.program.clock import SimClock
+    from link.wire import messages as m
     from tests.test_timing import DT, ScriptedVehicle, control_loop
 
     def spoof(veh: ScriptedVehicle, at: float, stamp: float) -> None:

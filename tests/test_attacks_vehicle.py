@@ -16,8 +16,8 @@ import sys
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from link import messages as m
-from link.codec import PymavlinkCodec
+from link.wire import messages as m
+from link.wire.codec import PymavlinkCodec
 from tests.harness import applied_only_from, intrude
 from tests.procs import REPO, reap
 from tests.recordings import tlog_messages
@@ -194,10 +194,10 @@ def test_a_diverging_plant_is_said_and_ends_the_vehicle_with_exit_3(tmp_path, pa
 def test_the_lockstep_vehicle_refuses_a_forged_stamp_and_waits_for_the_awaited_one():
     """Lockstep never applied a forged stamp (only the awaited one is taken), but it did not count
     it either: now it is refused as out of the window like in real time, and said."""
-    from link.endpoint import Endpoint
-    from plant_sim.params import PlantParams
-    from plant_sim.plant import Plant
-    from plant_sim.vehicle import Vehicle, VehicleConfig
+    from link.wire.endpoint import Endpoint
+    from plant_sim.firmware.vehicle import Vehicle, VehicleConfig
+    from plant_sim.model.params import PlantParams
+    from plant_sim.model.plant import Plant
     from tests.procs import free_port
 
     with Endpoint(f"udpout:127.0.0.1:{free_port()}", 1, 1) as link:  # nobody listens

@@ -13,7 +13,7 @@ import json
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from plant_sim.vehicle import Vehicle, VehicleConfig
+from plant_sim.firmware.vehicle import Vehicle, VehicleConfig
 from tests.harness import applied_only_from, intrude
 from tests.procs import free_port, run
 from tests.recordings import tlog_messages
@@ -69,10 +69,10 @@ def test_second_controller_is_refused_and_still_hears_telemetry(tmp_path, pair):
 
 def test_authority_is_configurable_and_enforced_in_process(tmp_path):
     """A vehicle told to obey 255/190 (a ground station) refuses the autopilot's 1/191."""
-    from link import messages as m
-    from link.endpoint import Endpoint
-    from plant_sim.params import PlantParams
-    from plant_sim.plant import Plant
+    from link.wire import messages as m
+    from link.wire.endpoint import Endpoint
+    from plant_sim.model.params import PlantParams
+    from plant_sim.model.plant import Plant
 
     cfg = VehicleConfig(mode="realtime", controller_system=255, controller_component=190)
     with Endpoint(f"udpout:127.0.0.1:{free_port()}", 1, 1) as link:

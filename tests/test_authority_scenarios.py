@@ -13,11 +13,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from autopilot.launch import cosim, study
-from autopilot.launch.authority import demand
-from autopilot.reference import INSIDE_REFERENCE
-from link.coefficients import PAPER
-from link.description import RUDDER_PRESETS, SCENARIOS
+from autopilot.guidance.reference import INSIDE_REFERENCE
+from autopilot.study import command as study
+from autopilot.study import cosim
+from autopilot.study.authority import demand
+from link.description.coefficients import PAPER
+from link.description.rudders import RUDDER_PRESETS
+from link.description.scenarios import SCENARIOS
 
 LIMIT, RATE = RUDDER_PRESETS["realistic"]["limit"], RUDDER_PRESETS["realistic"]["rate_limit"]
 PERIOD = 2 * np.pi / INSIDE_REFERENCE.w_y

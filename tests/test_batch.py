@@ -1,7 +1,7 @@
 """The batched study (issue 13, item 6) against the scalar path it stands in for, and on Dask.
 
 Known answers:
-- link.transit gives what encoding and decoding real frames gives, bit for bit (ODOMETRY's float32
+- link.wire.transit gives what encoding and decoding real frames gives, bit for bit (ODOMETRY's float32
   fields and its yaw through a quaternion, the controls normalized by the full scale);
 - a batch of every case on the same draws, in every scenario, gives the co-simulation's series
   (the scalar HIL path, equal to lockstep over UDP by tests/test_loopback.py) and every figure
@@ -19,23 +19,24 @@ from typing import Any
 import numpy as np
 import pytest
 
-from autopilot.actuation import Actuation
-from autopilot.batch import CoreBatch
+from autopilot.control.core import AutopilotCore, measurement_from_odometry
+from autopilot.control.core_batch import CoreBatch
 from autopilot.controllers.adaptive import AdaptiveComputedTorque
 from autopilot.controllers.feedback_linearization import FeedbackLinearization
-from autopilot.core import AutopilotCore, measurement_from_odometry
-from autopilot.launch import montecarlo, study
-from autopilot.launch.batch import BatchRun
-from autopilot.reference import PAPER_REFERENCE
-from link.codec import PymavlinkCodec
-from link.coefficients import PAPER
-from link.description import SCENARIOS
-from link.transit import control_in_transit, f32, yaw_in_transit
-from plant_sim.batch import BatchError, PlantBatch
-from plant_sim.params import Current, PlantParams
-from plant_sim.plant import PlantState
-from plant_sim.publisher import odometry_of
-from plant_sim.vehicle import rudders_from_controls
+from autopilot.guidance.reference import PAPER_REFERENCE
+from autopilot.runtime.actuation import Actuation
+from autopilot.study import command as study
+from autopilot.study import montecarlo
+from autopilot.study.batched import BatchRun
+from link.description.coefficients import PAPER
+from link.description.scenarios import SCENARIOS
+from link.wire.codec import PymavlinkCodec
+from link.wire.transit import control_in_transit, f32, yaw_in_transit
+from plant_sim.firmware.publisher import odometry_of
+from plant_sim.firmware.vehicle import rudders_from_controls
+from plant_sim.model.params import Current, PlantParams
+from plant_sim.model.plant import PlantState
+from plant_sim.model.plant_batch import BatchError, PlantBatch
 from tests.procs import one_line_error, run
 
 TOL = 1e-9
@@ -129,7 +130,7 @@ def test_vehicles_that_cannot_share_a_batch_are_refused():
 
 def _study(tmp_path, name: str, *flags: str) -> dict[str, Any]:
     out = tmp_path / name
-    r = run("autopilot.launch.study", "--draws", "3", "--chunk", "2", "--duration", "0.5",
+    r = run("autopilot.study.command", "--draws", "3", "--chunk", "2", "--duration", "0.5",
             "--scenarios", "nominal", "current", "--out", str(out), *flags, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "100.0 %" in r.stderr  # the progress bar reached its end
@@ -152,6 +153,6 @@ def test_dask_gives_the_serial_results(tmp_path):
 
 
 def test_a_bad_scheduler_address_is_one_line():
-    r = run("autopilot.launch.study", "--draws", "2", "--duration", "0.1", "--scheduler", "nonsense")
+    r = run("autopilot.study.command", "--draws", "2", "--duration", "0.1", "--scheduler", "nonsense")
     assert r.returncode == 2
     assert "--scheduler nonsense: " in one_line_error(r.stderr, "auv-compare")

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import pytest
 
-from autopilot.launch import claims, montecarlo, study
+from autopilot.study import claims, montecarlo
+from autopilot.study import command as study
 from tests.procs import one_line_error, run
 
 
@@ -79,6 +80,6 @@ def test_a_setting_where_a_law_left_the_task_does_not_count():
 @pytest.mark.parametrize(("flag", "says"), [("nope=1", "--sweep takes KEY=V1,V2"),
                                             ("phi=0.01", "not strictly positive real")])
 def test_a_bad_sweep_is_one_line(flag, says):
-    r = run("autopilot.launch.study", "--draws", "2", "--duration", "0.1", "--sweep", flag)
+    r = run("autopilot.study.command", "--draws", "2", "--duration", "0.1", "--sweep", flag)
     assert r.returncode == 2
     assert says in one_line_error(r.stderr, "auv-compare")

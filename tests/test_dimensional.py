@@ -4,7 +4,7 @@ The same lockstep run (two OS processes over UDP) as the paper's vehicle (L = U 
 dimensional one gives the same errors once scaled: with L and U powers of two the float32
 wire rounds the scaled values exactly as the unscaled ones, so the autopilot's traces (in
 model units) agree to 1e-9 (they come out bit for bit); on the wire the stamps advance by
-dt L/U and positions are L times the model's. The vehicle file link/vehicles/remus600.toml
+dt L/U and positions are L times the model's. The vehicle file link/description/vehicles/remus600.toml
 (3.25 m, 1.5 m/s, realistic rudders in SI) tracks its scaled reference.
 """
 
@@ -16,12 +16,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from link.description import ParameterError
+from link.description.rudders import ParameterError
 from plant_sim.config import plant_params
 from tests.procs import REPO, one_line_error, run
 from tests.recordings import tlog_messages
 
-REMUS = REPO / "link" / "vehicles" / "remus600.toml"
+REMUS = REPO / "link" / "description" / "vehicles" / "remus600.toml"
 
 
 def _hil(d: Path, *args: str) -> dict:

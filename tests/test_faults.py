@@ -11,9 +11,9 @@ import signal
 import numpy as np
 import pytest
 
-from autopilot.launch import cosim
-from link.clock import SimClock
-from link.faults import FaultError, FaultSpec, FaultyTransport
+from autopilot.study import cosim
+from link.program.clock import SimClock
+from link.wire.faults import FaultError, FaultSpec, FaultyTransport
 from tests.harness import wait_until
 from tests.procs import LineWatcher, one_line_error, run
 from tests.recordings import tlog_messages

@@ -7,9 +7,9 @@ import pytest
 
 from autopilot.controllers.base import GainError, Measurement
 from autopilot.controllers.feedback_linearization import FeedbackLinearization
-from autopilot.reference import PAPER_REFERENCE
-from link.coefficients import PAPER
-from plant_sim.params import PlantParams
+from autopilot.guidance.reference import PAPER_REFERENCE
+from link.description.coefficients import PAPER
+from plant_sim.model.params import PlantParams
 from tests.inprocess import run_exact
 
 

@@ -29,7 +29,7 @@ def _numbers(x: object, path: str = "") -> dict[str, float]:
 def test_a_seeded_subset_of_the_study_reproduces_its_numbers(tmp_path):
     expected = json.loads(DATA.read_text())
     args = expected["command"].split()[1:]
-    r = run("autopilot.launch.study", *args, "--jobs", "1", "--out", str(tmp_path), timeout=600)
+    r = run("autopilot.study.command", *args, "--jobs", "1", "--out", str(tmp_path), timeout=600)
     assert r.returncode == 0, r.stderr
     got = json.loads((tmp_path / "study.json").read_text())["results"]
     runs = [(e["scenario"], e["case"]) for e in expected["results"]]
@@ -50,19 +50,19 @@ def test_the_findings_table_comes_from_study_json(tmp_path):
     doc = json.loads(DATA.read_text())
     study = tmp_path / "study.json"
     study.write_text(json.dumps(doc))
-    r = run("autopilot.launch.study", "--findings", str(study), timeout=60)
+    r = run("autopilot.study.command", "--findings", str(study), timeout=60)
     assert r.returncode == 0, r.stderr
     rows = [line for line in r.stdout.splitlines() if line.startswith("| ") and "scenario" not in line]
     assert len(rows) == len(doc["results"])
     first = doc["results"][0]["metrics"]
     assert rows[0].startswith(f"| nominal | FL l=5 | {first['e_y']['steady']['rms']:.2g} | ")
     study.write_text("{not json")
-    bad = run("autopilot.launch.study", "--findings", str(study), timeout=60)
+    bad = run("autopilot.study.command", "--findings", str(study), timeout=60)
     assert bad.returncode == 2 and "is not JSON" in one_line_error(bad.stderr, "auv-compare")
 
 
 def test_overshoot_is_the_first_swing_past_zero():
-    from autopilot.metrics import overshoot
+    from autopilot.recording.metrics import overshoot
 
     assert overshoot([1.0, 0.5, -0.2, -0.3, 0.1, 0.0]) == {"overshoot": 0.3, "fraction": 0.3}
     # the return to e[0]'s sign afterwards does not count

@@ -13,16 +13,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from link import messages as m
-from link.clock import SimClock
-from link.codec import PymavlinkCodec
-from link.description import Rudders
-from link.simlink import SimEndpoint
-from plant_sim.flavor import ARDUPILOT, FLAVORS, PX4
-from plant_sim.parameters import decode, encode
-from plant_sim.params import ParameterError, PlantParams
-from plant_sim.plant import Plant
-from plant_sim.vehicle import Vehicle, VehicleConfig
+from link.description.rudders import Rudders
+from link.program.clock import SimClock
+from link.wire import messages as m
+from link.wire.codec import PymavlinkCodec
+from link.wire.simlink import SimEndpoint
+from plant_sim.firmware.flavor import ARDUPILOT, FLAVORS, PX4
+from plant_sim.firmware.param_protocol import decode, encode
+from plant_sim.firmware.vehicle import Vehicle, VehicleConfig
+from plant_sim.model.params import ParameterError, PlantParams
+from plant_sim.model.plant import Plant
 
 DT = 0.01  # s, the plant's step (and the real-time step, speed 1)
 EPS = 1e-9

@@ -1,8 +1,8 @@
 """A flood of unsigned HEARTBEATs at the vehicle during a signed real-time run (issue 9, item 7).
 
 The vehicle reads its controller's datagrams first (a socket of their own, connected to the
-controller: link.transport) and parses at most a budget of the others each poll
-(link.endpoint); the rest are dropped unparsed and counted. What holds, whatever the
+controller: link.wire.transport) and parses at most a budget of the others each poll
+(link.wire.endpoint); the rest are dropped unparsed and counted. What holds, whatever the
 machine's speed: the run completes, no false failsafe, the flood shows as dropped.
 
 Also the flooder, as its own process:
@@ -21,7 +21,7 @@ import time
 from pymavlink.dialects.v20 import common as mavlink2
 
 import link  # noqa: F401  (MAVLINK20 before pymavlink)
-from link.signing import write_key
+from link.wire.signing import write_key
 from tests.procs import REPO
 
 FLOOD_RATE = 100_000  # datagrams/s
@@ -112,8 +112,8 @@ def test_signed_realtime_run_under_a_heartbeat_flood_completes_without_false_fai
 
 def test_the_controllers_datagrams_are_read_before_a_queue_of_junk():
     """The udpout transport reads its target's datagrams first, however much else waits."""
-    from link.endpoint import MAX_OTHERS_PER_POLL, Endpoint
-    from link.messages import Heartbeat
+    from link.wire.endpoint import MAX_OTHERS_PER_POLL, Endpoint
+    from link.wire.messages import Heartbeat
     from tests.procs import free_port
 
     port = free_port()

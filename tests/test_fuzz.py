@@ -23,20 +23,20 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.actuation import Actuation
+from autopilot.control.core import AutopilotCore
 from autopilot.controllers.feedback_linearization import FeedbackLinearization
-from autopilot.core import AutopilotCore
-from autopilot.launch import cosim
-from autopilot.loop import ControlLoop, LoopConfig
-from autopilot.reference import PAPER_REFERENCE
-from autopilot.telemetry import Telemetry
-from link import messages as m
-from link.codec import PymavlinkCodec
-from link.coefficients import PAPER
-from link.endpoint import Endpoint
-from plant_sim.params import PlantParams
-from plant_sim.plant import Plant
-from plant_sim.vehicle import Vehicle, VehicleConfig
+from autopilot.guidance.reference import PAPER_REFERENCE
+from autopilot.recording.rerun_stream import Telemetry
+from autopilot.runtime.actuation import Actuation
+from autopilot.runtime.loop import ControlLoop, LoopConfig
+from autopilot.study import cosim
+from link.description.coefficients import PAPER
+from link.wire import messages as m
+from link.wire.codec import PymavlinkCodec
+from link.wire.endpoint import Endpoint
+from plant_sim.firmware.vehicle import Vehicle, VehicleConfig
+from plant_sim.model.params import PlantParams
+from plant_sim.model.plant import Plant
 from tests.procs import REPO, free_port, reap
 
 FUZZ = settings(max_examples=300, deadline=None, derandomize=True,

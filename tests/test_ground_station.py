@@ -20,7 +20,7 @@ from typing import Any
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 
-from plant_sim.flavor import GENERIC
+from plant_sim.firmware.flavor import GENERIC
 from tests.procs import free_port
 
 RT = ["--mode", "realtime", "--dt", "0.01"]

@@ -1,10 +1,10 @@
-"""link.lean against pymavlink, bit for bit, and the codec with its lean path against the codec
+"""link.wire.lean against pymavlink, bit for bit, and the codec with its lean path against the codec
 without it (`PymavlinkCodec(lean=False)`), which is pymavlink's only.
 
 Encode: the same values, the same MAVLink object state (seq, ids, signing key, link id,
 timestamp) give the same frame from both, and the same state after (the signing timestamp
 advances by one per signed frame), or the same exception. Decode: frames pymavlink packed come
-out of link.lean with pymavlink's field values; any datagram (well-formed or not, signed with
+out of link.wire.lean with pymavlink's field values; any datagram (well-formed or not, signed with
 our key, another or none, replayed) leaves both codecs with the same messages, counters and
 logged frames. Hypothesis examples are bounded and derandomized.
 """
@@ -22,11 +22,11 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink2
 
-from link import lean
-from link import messages as m
-from link.clock import SimClock
-from link.codec import _ENCODERS, PymavlinkCodec
-from link.signing import SigningConfig
+from link.program.clock import SimClock
+from link.wire import lean
+from link.wire import messages as m
+from link.wire.codec import _ENCODERS, PymavlinkCodec
+from link.wire.signing import SigningConfig
 
 PROPERTY = settings(max_examples=200, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow])
@@ -181,7 +181,7 @@ def test_lean_path_is_taken_and_can_be_turned_off(monkeypatch):
     assert (on._parser.total_packets_received, off._parser.total_packets_received) == (0, 1)
 
 
-# --- encode: link.lean against MAVLink_message.pack -------------------------------------------
+# --- encode: link.wire.lean against MAVLink_message.pack -------------------------------------------
 def pack_both(cls: type[Any], values: Sequence[Any], state: dict[str, Any], frames: int = 1) -> None:
     """`frames` packs of `values` by each, from one state: the same bytes (or exception), the same state."""
     mav_lean, mav_pym = make_mav(state), make_mav(state)
@@ -219,7 +219,7 @@ def test_truncation_keeps_up_to_the_last_nonzero_byte():
 
 
 def parse_both(cls: type[Any], frame: bytes) -> None:
-    """link.lean's fields of a frame pymavlink packed are the values pymavlink's parser gives."""
+    """link.wire.lean's fields of a frame pymavlink packed are the values pymavlink's parser gives."""
     pm = pymavlink_parse(frame)
     fields = LAYOUTS[cls].fields_of(frame[10 : 10 + frame[1]])
     assert fields._type == pm._type == cls.msgname
@@ -281,7 +281,7 @@ def test_a_seq_beyond_a_byte_fails_as_pymavlinks(cls):
     assert outcome(lambda: cls(*zero_values(cls)).pack(make_mav(state))) is struct.error
 
 
-# --- encode: the codec with and without link.lean --------------------------------------------
+# --- encode: the codec with and without link.wire.lean --------------------------------------------
 def codec_pair(signing: bool, system: int = 1, component: int = 1, key: bytes = KEY,
                link_id: int = 3) -> tuple[PymavlinkCodec, PymavlinkCodec]:
     """(lean, pymavlink-only) codecs whose signing timestamps follow one simulated clock."""
@@ -329,7 +329,7 @@ def test_encoders_give_every_field_of_a_lean_message():
         assert cls in lean.BY_CLASS and len(values_of(msg)) == len(cls.fieldnames)
 
 
-# --- decode: link.lean against pymavlink's parser ---------------------------------------------
+# --- decode: link.wire.lean against pymavlink's parser ---------------------------------------------
 def handmade(cls: type[Any], payload: bytes, flags: int = 0) -> bytes:
     """A frame with a correct CRC around any payload (as test_fuzz builds them); `flags` 1 adds a
     signature block of zeros."""
@@ -350,7 +350,7 @@ def test_short_and_long_payloads_decode_as_pymavlinks(cls):
             assert all(same(getattr(fields, name), getattr(pm, name)) for name in cls.fieldnames)
 
 
-# --- decode: the codec with and without link.lean --------------------------------------------
+# --- decode: the codec with and without link.wire.lean --------------------------------------------
 def summary(codec: PymavlinkCodec, datagrams: Sequence[bytes], datagram: bool = True) -> list[Any]:
     """Everything decode() leaves behind, datagram by datagram."""
     codec.frames = []

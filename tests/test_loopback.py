@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from autopilot.launch import cosim
+from autopilot.study import cosim
 from tests.procs import run
 from tests.recordings import rrd_row_counts, tlog_counts, tlog_messages
 

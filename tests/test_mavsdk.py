@@ -105,7 +105,7 @@ async def check_health_version_params(sysm: Any) -> None:
             h.is_magnetometer_calibration_ok, h.is_local_position_ok,
             h.is_global_position_ok) == (True,) * 5, h
     v = await within(info.get_version(), "info.get_version")
-    # plant_sim.station.SOFTWARE_VERSION
+    # plant_sim.firmware.station.SOFTWARE_VERSION
     assert (v.flight_sw_major, v.flight_sw_minor, v.flight_sw_patch) == (0, 1, 0), v
     every = await within(par.get_all_params(), "param.get_all_params")
     floats = {p.name: p.value for p in every.float_params}

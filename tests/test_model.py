@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from link.coefficients import PAPER, Coefficients, ModelError
-from plant_sim.dynamics import DynamicsParams, f
-from plant_sim.integrator import rk4_step
-from plant_sim.params import CrossFlowDrag, Current, Drift, ParameterError, PlantParams, Rudders
-from plant_sim.plant import Plant
+from link.description.coefficients import PAPER, Coefficients, ModelError
+from plant_sim.model.dynamics import DynamicsParams, f
+from plant_sim.model.integrator import rk4_step
+from plant_sim.model.params import CrossFlowDrag, Current, Drift, ParameterError, PlantParams, Rudders
+from plant_sim.model.plant import Plant
 
 
 def test_matrices_match_model_md():

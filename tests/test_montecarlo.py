@@ -1,4 +1,4 @@
-"""The study's Monte Carlo (autopilot.launch.montecarlo): seeded paired draws, intervals, win rates.
+"""The study's Monte Carlo (autopilot.study.montecarlo): seeded paired draws, intervals, win rates.
 
 Known answers: the draws are reproducible from their seed and inside the spread; the t
 interval of [1, 2, 3] is 2 +/- t(0.975, 2) / sqrt(3); pairing on made-up results gives the
@@ -14,8 +14,8 @@ import math
 
 import pytest
 
-from autopilot.launch import montecarlo as mc
-from link.coefficients import PAPER
+from autopilot.study import montecarlo as mc
+from link.description.coefficients import PAPER
 from tests.procs import run
 
 
@@ -62,9 +62,9 @@ def test_pairing_compares_each_draw_with_the_baseline_on_the_same_draw():
 
 def test_without_spread_every_draw_is_the_deterministic_run(tmp_path):
     common = ["--scenarios", "nominal", "--cases", "0", "2", "--duration", "1", "--no-plots", "--jobs", "1"]
-    r = run("autopilot.launch.study", *common, "--out", str(tmp_path / "one"), timeout=300)
+    r = run("autopilot.study.command", *common, "--out", str(tmp_path / "one"), timeout=300)
     assert r.returncode == 0, r.stderr
-    r = run("autopilot.launch.study", *common, "--draws", "3", "--spread", "0", "--engine", "scalar",
+    r = run("autopilot.study.command", *common, "--draws", "3", "--spread", "0", "--engine", "scalar",
             "--out", str(tmp_path / "mc"), timeout=300)
     assert r.returncode == 0, r.stderr
     one = json.loads((tmp_path / "one" / "study.json").read_text())["results"]

@@ -1,6 +1,6 @@
 """Options declared once: every flag derived, passed through the launchers with the same meaning.
 
-The flags under test are read from the declarations (link.options leaves of each side's
+The flags under test are read from the declarations (link.config.options leaves of each side's
 OPTIONS), never listed here, so an option added to a configuration type is covered by these
 tests with no edit: it must reach auv-sim, auv-hil and the co-simulation meaning one thing.
 """
@@ -17,9 +17,11 @@ import pytest
 
 from autopilot import cli as autopilot_cli
 from autopilot import config as autopilot_config
-from autopilot.launch import hil, study
-from link.description import RUDDER_PRESETS, SCENARIOS
-from link.options import DEG, Leaf, OptionError, Options, Section, build, merge, opt, read_table
+from autopilot.launch import hil
+from autopilot.study import command as study
+from link.config.options import DEG, Leaf, OptionError, Options, Section, build, merge, opt, read_table
+from link.description.rudders import RUDDER_PRESETS
+from link.description.scenarios import SCENARIOS
 from plant_sim import cli as sim_cli
 from plant_sim import config as vehicle_config
 

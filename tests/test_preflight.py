@@ -2,7 +2,7 @@
 
 Two OS processes over loopback UDP (the pair fixture), or the autopilot against a pymavlink
 "vehicle" in this process that sends heartbeats only. Known answers: the dry run names the
-vehicle's ids, its autopilot and software version (plant_sim/station.py: 0.1.0), its state
+vehicle's ids, its autopilot and software version (plant_sim/firmware/station.py: 0.1.0), its state
 telemetry at the vehicle's rate (100 Hz, from its own stamps: exact) and the profile its
 autopilot takes, and arms nothing; a 2 Hz vehicle, and one that sends no state, are refused
 before arming with one line naming why.

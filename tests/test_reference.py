@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from autopilot.reference import PAPER_REFERENCE, AlignedSineReference, ReferenceError, SineReference
+from autopilot.guidance.reference import PAPER_REFERENCE, AlignedSineReference, ReferenceError, SineReference
 
 REFERENCES = [PAPER_REFERENCE, AlignedSineReference(1.0, 0.3), AlignedSineReference(2.0, 0.7)]
 PAIRS = (("y_d", "ydot_d"), ("ydot_d", "ydd_d"), ("psi_d", "psidot_d"), ("psidot_d", "psidd_d"))

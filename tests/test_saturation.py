@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from autopilot.controllers.base import saturate
-from link.coefficients import PAPER
+from link.description.coefficients import PAPER
 
 
 @pytest.mark.parametrize("alpha", [(86.6, 142.7), (-3.0, 0.5), (0.2, -7.0), (0.41, 0.41)])

@@ -1,5 +1,5 @@
 """One vocabulary: the traces, the recording and the summary use the names of link.signals;
-autopilot.metrics gives known answers."""
+autopilot.recording.metrics gives known answers."""
 
 from __future__ import annotations
 
@@ -9,12 +9,12 @@ import math
 import numpy as np
 import pytest
 
-from autopilot import metrics
-from autopilot.core import TRACE_FIELDS
-from link import messages as m
+from autopilot.control.core import TRACE_FIELDS
+from autopilot.recording import metrics
 from link import signals as sig
-from plant_sim.publisher import Trace
-from plant_sim.vehicle import rudders_from_controls
+from link.wire import messages as m
+from plant_sim.firmware.publisher import Trace
+from plant_sim.firmware.vehicle import rudders_from_controls
 from tests.procs import run
 from tests.recordings import rrd_row_counts
 

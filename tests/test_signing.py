@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from link import messages as m
-from link.codec import PymavlinkCodec
-from link.signing import (
+from link.wire import messages as m
+from link.wire.codec import PymavlinkCodec
+from link.wire.signing import (
     NEW_STREAM_WINDOW,
     SigningConfig,
     SigningError,

@@ -21,10 +21,10 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from link import messages as m
-from link.clock import SimClock
-from link.codec import PymavlinkCodec
-from link.signing import (
+from link.program.clock import SimClock
+from link.wire import messages as m
+from link.wire.codec import PymavlinkCodec
+from link.wire.signing import (
     MAX_KEY_FILE_BYTES,
     REPLAY,
     SigningConfig,
@@ -36,7 +36,7 @@ from link.signing import (
     timestamp_path,
     write_key,
 )
-from link.tlog import TlogWriter
+from link.wire.tlog import TlogWriter
 from tests.harness import intrude
 from tests.procs import LineWatcher, free_port, one_line_error, reap, run, start
 from tests.recordings import tlog_messages

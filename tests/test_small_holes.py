@@ -17,15 +17,15 @@ import rerun_cli
 from pymavlink.dialects.v20 import common as mavlink2
 from rerun.chunk import RrdReader
 
+from autopilot.control.core import AutopilotCore, measurement_from_ned
 from autopilot.controllers.base import Measurement
-from autopilot.core import AutopilotCore, measurement_from_ned
-from link import messages as m
-from link import sanity
-from link.clock import SimClock
-from link.endpoint import Endpoint
-from link.transport import open_transport
-from plant_sim.plant import PlantState
-from plant_sim.publisher import Publisher
+from link.program.clock import SimClock
+from link.wire import messages as m
+from link.wire import sanity
+from link.wire.endpoint import Endpoint
+from link.wire.transport import open_transport
+from plant_sim.firmware.publisher import Publisher
+from plant_sim.model.plant import PlantState
 from tests.harness import intrude
 from tests.procs import free_port
 
@@ -215,7 +215,7 @@ def test_kill_9_leaves_complete_rrd_segments_that_rerun_verifies_and_reads(tmp_p
 
 
 def test_clean_close_leaves_no_segments(tmp_path):
-    from autopilot.telemetry import Telemetry
+    from autopilot.recording.rerun_stream import Telemetry
 
     clock = SimClock()
     with Telemetry(tmp_path / "r.rrd", clock=clock, segment_s=1.0) as tel:

@@ -6,8 +6,8 @@ import signal
 
 import pytest
 
-from link.endpoint import Endpoint
-from link.process import Interrupted, Stop
+from link.program.process import Interrupted, Stop
+from link.wire.endpoint import Endpoint
 
 
 def test_a_signal_stops_only_its_own_stop() -> None:

@@ -144,9 +144,9 @@ def test_kill_9_of_the_autopilot_and_the_vehicle_outlives_it(tmp_path, pair):
 
 def test_a_torn_tlog_is_read_up_to_its_last_whole_record(tmp_path):
     """What a reader does with a record cut short (a disk that filled, a copy in progress)."""
-    from link import messages as m
-    from link.codec import PymavlinkCodec
-    from link.tlog import TlogWriter
+    from link.wire import messages as m
+    from link.wire.codec import PymavlinkCodec
+    from link.wire.tlog import TlogWriter
 
     codec = PymavlinkCodec(1, 1)
     with TlogWriter(tmp_path / "t.tlog") as log:

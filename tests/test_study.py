@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from autopilot.controllers.adaptive import b_inv_det, nominal_parameters
-from autopilot.launch.study import CASES, evaluate, evaluate_udp
-from link.coefficients import PAPER
-from link.description import SCENARIOS
+from autopilot.study.command import CASES, evaluate, evaluate_udp
+from link.description.coefficients import PAPER
+from link.description.scenarios import SCENARIOS
 from tests.procs import one_line_error, run
 
 ADAPTIVE_CASES = [c for c in CASES if c.settings.controller != "feedback_linearization"]
@@ -53,7 +53,8 @@ def test_udp_run_gives_the_same_numbers_as_in_process():
 def test_every_scenario_through_udp_equals_in_process(tmp_path):
     # Each scenario is data both sides read: through auv-hil (two processes, its --scenario) it
     # must give what the co-simulation gives, for the adaptive law (the most state to diverge).
-    proc = run("autopilot.launch.study", "--udp", "--duration", "0.3", "--cases", "2", "--out", str(tmp_path),
+    proc = run("autopilot.study.command", "--udp", "--duration", "0.3", "--cases", "2",
+               "--out", str(tmp_path),
                timeout=600)
     assert proc.returncode == 0, proc.stderr
     results = json.loads((tmp_path / "study.json").read_text())["results"]
@@ -65,7 +66,7 @@ def test_every_scenario_through_udp_equals_in_process(tmp_path):
 
 def test_compare_udp_realistic_two_seconds(tmp_path):
     # The command the structure issue found broken ("unrecognized arguments: --psi0 20").
-    proc = run("autopilot.launch.study", "--udp", "--scenarios", "realistic", "--duration", "2",
+    proc = run("autopilot.study.command", "--udp", "--scenarios", "realistic", "--duration", "2",
                "--out", str(tmp_path), timeout=600)
     assert proc.returncode == 0, proc.stderr
     doc = json.loads((tmp_path / "study.json").read_text())
@@ -74,7 +75,7 @@ def test_compare_udp_realistic_two_seconds(tmp_path):
 
 
 def test_compare_command_writes_table_json_and_plots(tmp_path):
-    proc = run("autopilot.launch.study", "--duration", "0.5", "--scenarios", "nominal", "realistic",
+    proc = run("autopilot.study.command", "--duration", "0.5", "--scenarios", "nominal", "realistic",
                "--cases", "0", "2", "--out", str(tmp_path), timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "nominal    FL l=5" in proc.stdout and "realistic  adaptive" in proc.stdout
@@ -87,6 +88,6 @@ def test_compare_command_writes_table_json_and_plots(tmp_path):
 
 
 def test_bad_arguments_refused():
-    proc = run("autopilot.launch.study", "--duration", "0", timeout=60)
+    proc = run("autopilot.study.command", "--duration", "0", timeout=60)
     assert proc.returncode == 2
     assert "at least ten control periods" in one_line_error(proc.stderr, "auv-compare")

@@ -1,4 +1,4 @@
-"""Write-then-read round trips of autopilot.telemetry through real .rrd files."""
+"""Write-then-read round trips of autopilot.recording.rerun_stream through real .rrd files."""
 
 from __future__ import annotations
 
@@ -20,8 +20,8 @@ import rerun_cli
 from rerun.chunk import RrdReader
 
 from autopilot.controllers.adaptive import P_NAMES
-from autopilot.telemetry import EVENTS_ENTITY, TIMELINE, Telemetry, TelemetryError, blueprint
-from link.transport import free_port
+from autopilot.recording.rerun_stream import EVENTS_ENTITY, TIMELINE, Telemetry, TelemetryError, blueprint
+from link.wire.transport import free_port
 
 RERUN_BIN = Path(rerun_cli.__file__).with_name("rerun")  # the real binary, not the Python wrapper
 needs_rerun_cli = pytest.mark.skipif(not RERUN_BIN.exists(), reason="rerun CLI binary not installed")

@@ -13,11 +13,11 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.telemetry import Telemetry
-from link import messages as m
-from link.clock import SimClock
-from link.endpoint import BUSY_WAIT_MAX_LOOKS, Endpoint, WaitConfig
-from plant_sim.timing import StepTiming
+from autopilot.recording.rerun_stream import Telemetry
+from link.program.clock import SimClock
+from link.wire import messages as m
+from link.wire.endpoint import BUSY_WAIT_MAX_LOOKS, Endpoint, WaitConfig
+from plant_sim.firmware.timing import StepTiming
 from tests.procs import free_port
 from tests.recordings import tlog_messages
 from tests.test_telemetry import read_temporal, scalar_values
@@ -60,7 +60,7 @@ def _sim(*args: str, prefix: tuple[str, ...] = ()) -> subprocess.CompletedProces
                     reason="needs root (CAP_SYS_NICE) and setpriv to drop it")
 def test_rt_priority_is_applied_or_refused_in_one_line():
     probe = "import os; print(os.sched_getscheduler(0) == os.SCHED_FIFO, os.sched_getparam(0).sched_priority)"
-    ok = subprocess.run([sys.executable, "-c", f"from link.endpoint import WaitConfig; "
+    ok = subprocess.run([sys.executable, "-c", f"from link.wire.endpoint import WaitConfig; "
                          f"WaitConfig(rt_priority=7).apply(); {probe}"], capture_output=True, text=True,
                         timeout=60, check=True)
     assert ok.stdout.split() == ["True", "7"]

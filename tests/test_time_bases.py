@@ -117,16 +117,16 @@ def test_rearm_allows_one_re_arm_after_a_disarm_by_another(tmp_path, pair):
 
 
 def test_a_run_that_controlled_nothing_is_an_error():
-    from autopilot.actuation import Actuation
+    from autopilot.control.core import AutopilotCore
     from autopilot.controllers.feedback_linearization import FeedbackLinearization
-    from autopilot.core import AutopilotCore
-    from autopilot.loop import ControlLoop, LoopConfig
-    from autopilot.reference import PAPER_REFERENCE
-    from autopilot.telemetry import Telemetry
-    from link.clock import SimClock
-    from link.coefficients import PAPER
-    from link.process import ControlLostError
-    from link.simlink import SimEndpoint
+    from autopilot.guidance.reference import PAPER_REFERENCE
+    from autopilot.recording.rerun_stream import Telemetry
+    from autopilot.runtime.actuation import Actuation
+    from autopilot.runtime.loop import ControlLoop, LoopConfig
+    from link.description.coefficients import PAPER
+    from link.program.clock import SimClock
+    from link.program.process import ControlLostError
+    from link.wire.simlink import SimEndpoint
 
     clock = SimClock()
     core = AutopilotCore(FeedbackLinearization(PAPER, 5.0), PAPER_REFERENCE, 1e-3)

@@ -1,6 +1,6 @@
 """The timing logic of both programs on a simulated clock: exact to the step, no sleeps, no sockets.
 
-The vehicle (plant_sim.vehicle) and the autopilot's loop (autopilot.loop) read time only
+The vehicle (plant_sim.firmware.vehicle) and the autopilot's loop (autopilot.runtime.loop) read time only
 from an injected clock and wait only in `endpoint.receive`; given a SimEndpoint, every wait
 jumps the SimClock to the next delivery, so each deadline below is a known answer. The other
 end of each link is a scripted peer (the helper classes at the top).
@@ -16,28 +16,28 @@ import math
 import numpy as np
 import pytest
 
-from autopilot.actuation import Actuation
+from autopilot.control.core import AutopilotCore
 from autopilot.controllers.feedback_linearization import FeedbackLinearization
-from autopilot.core import AutopilotCore
-from autopilot.intake import RESTART_STATES
-from autopilot.loop import ControlLoop, LoopConfig
-from autopilot.reference import PAPER_REFERENCE
-from autopilot.supervisor import DISARM_SETTLE_S, NEUTRAL_PERIOD_S
-from autopilot.telemetry import Telemetry
-from link import messages as m
-from link.clock import SimClock
-from link.coefficients import PAPER
-from link.process import ControlLostError, PeerLostError
-from link.simlink import SimEndpoint
-from link.watch import Periodic
-from plant_sim.params import PlantParams
-from plant_sim.plant import Plant
-from plant_sim.vehicle import Vehicle, VehicleConfig
+from autopilot.guidance.reference import PAPER_REFERENCE
+from autopilot.recording.rerun_stream import Telemetry
+from autopilot.runtime.actuation import Actuation
+from autopilot.runtime.intake import RESTART_STATES
+from autopilot.runtime.loop import ControlLoop, LoopConfig
+from autopilot.runtime.supervisor import DISARM_SETTLE_S, NEUTRAL_PERIOD_S
+from link.description.coefficients import PAPER
+from link.program.clock import SimClock
+from link.program.process import ControlLostError, PeerLostError
+from link.wire import messages as m
+from link.wire.simlink import SimEndpoint
+from link.wire.watch import Periodic
+from plant_sim.firmware.vehicle import Vehicle, VehicleConfig
+from plant_sim.model.params import PlantParams
+from plant_sim.model.plant import Plant
 
 EPS = 1e-9  # s: float rounding of sums of clock times
 DT = 1e-3  # s: the plant's step and the autopilot's nominal period
 CONTROLS = (2.0**-10, -(2.0**-9))  # normalized rudders, exact in float32 (0.977 rad, -1.95 rad)
-WAKE_PAD_S = 1e-4  # autopilot.loop.run waits min(0.1, supervisor.wake(now) + 1e-4): a deadline is met
+WAKE_PAD_S = 1e-4  # autopilot.runtime.loop.run waits min(0.1, supervisor.wake(now) + 1e-4): a deadline is met
 # at most this late (the loop's wait granularity)
 ARM = 400
 CONTROLLER_BEAT = m.Heartbeat(m.MAV_TYPE_ONBOARD_CONTROLLER, m.MAV_AUTOPILOT_INVALID)
@@ -400,10 +400,10 @@ def test_autopilot_ignores_a_disarmed_heartbeat_that_predates_its_arm():
 # --- the clock reaches the link's own timing: faults, tlog stamps, signing -------------------
 def test_link_stamps_and_signing_follow_the_injected_clock(tmp_path):
     """Endpoint(clock=...) hands its clock to the fault injector, the tlog and the signer."""
-    from link.codec import PymavlinkCodec
-    from link.endpoint import Endpoint
-    from link.faults import FaultSpec
-    from link.signing import NEW_STREAM_WINDOW, SigningConfig, now_timestamp
+    from link.wire.codec import PymavlinkCodec
+    from link.wire.endpoint import Endpoint
+    from link.wire.faults import FaultSpec
+    from link.wire.signing import NEW_STREAM_WINDOW, SigningConfig, now_timestamp
     from tests.procs import free_port
     from tests.recordings import tlog_messages
 

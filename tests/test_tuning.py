@@ -11,7 +11,7 @@ import json
 
 import pytest
 
-from autopilot.launch import tuning
+from autopilot.study import tuning
 from tests.procs import one_line_error, run
 
 
@@ -35,7 +35,7 @@ def test_the_objective_is_the_mean_paired_ratio_to_the_fixed_gain():
 
 
 def test_the_command_tunes_on_training_draws_and_judges_on_held_out_ones(tmp_path):
-    r = run("autopilot.launch.study", "--tune-rules", "--draws", "2", "--held-out", "2", "--duration", "0.3",
+    r = run("autopilot.study.command", "--tune-rules", "--draws", "2", "--held-out", "2", "--duration", "0.3",
             "--scenarios", "authority", "--sweep", "gamma=20", "--scheduler", "none", "--out", str(tmp_path),
             timeout=300)
     assert r.returncode == 0, r.stderr
@@ -53,6 +53,6 @@ def test_the_command_tunes_on_training_draws_and_judges_on_held_out_ones(tmp_pat
 
 
 def test_tuning_with_a_grid_is_refused_in_one_line():
-    r = run("autopilot.launch.study", "--tune-rules", "--draws", "2", "--sweep", "gamma=0.2,2")
+    r = run("autopilot.study.command", "--tune-rules", "--draws", "2", "--sweep", "gamma=0.2,2")
     assert r.returncode == 2
     assert "--tune-rules takes each --sweep with one value" in one_line_error(r.stderr, "auv-compare")

@@ -38,8 +38,8 @@ from autopilot.controllers.base import (
     tracking_errors,
 )
 from autopilot.controllers.feedback_linearization import COS_PSI_MIN, FeedbackLinearization
-from autopilot.reference import ReferenceSample
-from link.coefficients import Coefficients
+from autopilot.guidance.reference import ReferenceSample
+from link.description.coefficients import Coefficients
 
 log = logging.getLogger(__name__)
 

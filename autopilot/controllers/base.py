@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
-from autopilot.reference import ReferenceSample
+from autopilot.guidance.reference import ReferenceSample
 
 
 class GainError(ValueError):

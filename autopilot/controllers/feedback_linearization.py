@@ -6,8 +6,8 @@ import math
 from typing import Any
 
 from autopilot.controllers.base import GainError, Measurement, check_positive, tracking_errors
-from autopilot.reference import ReferenceSample
-from link.coefficients import Coefficients
+from autopilot.guidance.reference import ReferenceSample
+from link.description.coefficients import Coefficients
 
 PAPER_LAMBDA = 5.0  # 1/s, both channels: the paper's gain for this law (section IV-B)
 COS_PSI_MIN = 1e-3

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from autopilot.controllers.adaptive import PAPER_GAMMA, AdaptiveComputedTorque
-from link.coefficients import Coefficients
+from link.description.coefficients import Coefficients
 
 INPUT_LABELS = ("NB", "NS", "ZE", "PS", "PB")
 OUTPUT_LABELS = ("VS", "S", "M", "L", "VL")

@@ -2,5 +2,5 @@
 in-process co-simulation they, the tests and the benchmarks share (cosim).
 
 Only these modules may see the simulator, through its public modules (plant_sim.config,
-plant_sim.plant, plant_sim.vehicle); the autopilot's own modules never do.
+plant_sim.model.plant, plant_sim.firmware.vehicle); the autopilot's own modules never do.
 """

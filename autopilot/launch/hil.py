@@ -21,16 +21,16 @@ from pathlib import Path
 import numpy as np
 
 from autopilot import config as autopilot_config
-from autopilot.actuation import Profile
-from autopilot.summary import format_summary, write_summary
-from link.clock import WALL
-from link.description import add_preset_arguments, layered
-from link.options import OptionError, Options, Table
-from link.process import EXIT_LINK, EXIT_OK, Interrupted, OneLineParser, Stop, run_main
-from link.signing import write_key
-from link.transport import free_port
+from autopilot.recording.summary import format_summary, write_summary
+from autopilot.runtime.actuation import Profile
+from link.config.options import OptionError, Options, Table
+from link.description.scenarios import add_preset_arguments, layered
+from link.program.clock import WALL
+from link.program.process import EXIT_LINK, EXIT_OK, Interrupted, OneLineParser, Stop, run_main
+from link.wire.signing import write_key
+from link.wire.transport import free_port
 from plant_sim import config as vehicle_config
-from plant_sim.vehicle import Mode
+from plant_sim.firmware.vehicle import Mode
 
 STOP_GRACE_S = 5.0  # wall s a child has to finish its recordings after SIGTERM
 INTERRUPT_GRACE_S = 2.0  # wall s the children have to stop on their own when auv-hil is interrupted
@@ -169,7 +169,7 @@ class Pair:
 def add_vehicle_truth(run_dir: Path) -> dict:
     """Actual rudder peaks from the vehicle's own trace, merged into summary.json:
     summary["alpha_s"] = {"all": {"peak": rad}}, the same for alpha_b (names of link.signals)."""
-    from autopilot import metrics
+    from autopilot.recording import metrics
     from link import signals as sig
 
     path = run_dir / "summary.json"

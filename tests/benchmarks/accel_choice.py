@@ -2,7 +2,7 @@
 
     python tests/benchmarks/accel_choice.py [--duration 20]
 
-The autopilot estimates ydd and psidd by differentiating telemetry (autopilot.estimation).
+The autopilot estimates ydd and psidd by differentiating telemetry (autopilot.control.estimation).
 This compares, on the paper's task through the wire codec (float32 telemetry), the adaptive
 law fed (a) that estimate with tau = 0, (b) with tau = 5 ms, and (c) the plant's exact
 accelerations at t_k (available only in process: no MAVLink message carries psidd), and
@@ -15,11 +15,11 @@ import argparse
 
 import numpy as np
 
-from autopilot import metrics
+from autopilot.control.estimation import AccelerationEstimator
 from autopilot.controllers.base import Measurement
-from autopilot.estimation import AccelerationEstimator
-from autopilot.launch import cosim
-from plant_sim.plant import PlantState
+from autopilot.recording import metrics
+from autopilot.study import cosim
+from plant_sim.model.plant import PlantState
 
 
 def run(mode: str, tau: float, duration: float, dt: float) -> dict[str, float]:

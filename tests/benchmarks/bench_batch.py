@@ -12,9 +12,10 @@ from __future__ import annotations
 import argparse
 import statistics
 
-from autopilot.launch import montecarlo, study
-from link.clock import WALL
-from link.description import SCENARIOS
+from autopilot.study import command as study
+from autopilot.study import montecarlo
+from link.description.scenarios import SCENARIOS
+from link.program.clock import WALL
 
 
 def scalar(scenario: str, duration: float) -> float:

@@ -27,15 +27,17 @@ ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("link", "plant_sim", "autopilot")
 # The modules a lockstep step runs through, on either side (the rest run at start-up or never).
 PER_STEP = (
-    "link/lean.py", "link/codec.py", "link/endpoint.py", "link/transport.py", "link/messages.py",
-    "link/tlog.py", "link/sanity.py", "link/watch.py",
-    "plant_sim/plant.py", "plant_sim/dynamics.py", "plant_sim/integrator.py", "plant_sim/actuators.py",
-    "plant_sim/current.py", "plant_sim/publisher.py", "plant_sim/vehicle.py", "plant_sim/gate.py",
-    "plant_sim/failsafe.py", "plant_sim/timing.py",
-    "autopilot/loop.py", "autopilot/intake.py", "autopilot/core.py", "autopilot/timebase.py",
+    "link/wire/lean.py", "link/wire/codec.py", "link/wire/endpoint.py", "link/wire/transport.py",
+    "link/wire/messages.py", "link/wire/tlog.py", "link/wire/sanity.py", "link/wire/watch.py",
+    "plant_sim/model/plant.py", "plant_sim/model/dynamics.py", "plant_sim/model/integrator.py",
+    "plant_sim/model/actuators.py", "plant_sim/model/current.py", "plant_sim/firmware/publisher.py",
+    "plant_sim/firmware/vehicle.py", "plant_sim/firmware/gate.py", "plant_sim/firmware/failsafe.py",
+    "plant_sim/firmware/timing.py", "autopilot/runtime/loop.py", "autopilot/runtime/intake.py",
+    "autopilot/control/core.py", "autopilot/runtime/timebase.py",
     "autopilot/controllers/feedback_linearization.py", "autopilot/controllers/base.py",
-    "autopilot/estimation.py", "autopilot/reference.py", "autopilot/recorder.py",
-    "autopilot/supervisor.py", "autopilot/actuation.py",
+    "autopilot/control/estimation.py", "autopilot/guidance/reference.py",
+    "autopilot/recording/recorder.py", "autopilot/runtime/supervisor.py",
+    "autopilot/runtime/actuation.py",
 )
 
 

@@ -3,11 +3,11 @@
     .venv/bin/python tests/benchmarks/bench_controllers.py [--runs 7] [--steps 2000] [--warmup 100]
         [--laws fl adaptive fuzzy] [--no-gc] [--profile]
 
-Every step of the autopilot process (autopilot/loop.py `_on_state`) calls AutopilotCore.step(meas)
+Every step of the autopilot process (autopilot/runtime/loop.py `_on_state`) calls AutopilotCore.step(meas)
 and then core.controller.terms() for the recording, so the cost that matters is their sum.
 
 Method, per law:
-1. A co-simulation (autopilot.launch.cosim, the default scenario with that law) runs --warmup
+1. A co-simulation (autopilot.study.cosim, the default scenario with that law) runs --warmup
    + --steps steps, and the Measurement it hands the core at each step is recorded.
 2. Each run builds fresh cores from the same Settings and replays the first --warmup
    measurements untimed, so the laws are in a typical state (estimates moving, filters primed);
@@ -47,9 +47,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from autopilot.config import Settings
+from autopilot.control.core import AutopilotCore
 from autopilot.controllers.base import Measurement
-from autopilot.core import AutopilotCore
-from autopilot.launch.cosim import CoSimulation, tables_for
+from autopilot.study.cosim import CoSimulation, tables_for
 
 LAWS = {"fl": "feedback_linearization", "adaptive": "adaptive", "fuzzy": "fuzzy_adaptive"}
 

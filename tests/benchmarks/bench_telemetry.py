@@ -20,7 +20,7 @@ import rerun as rr
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # so the script runs without installing
 
-from autopilot.telemetry import TIMELINE, Telemetry
+from autopilot.recording.rerun_stream import TIMELINE, Telemetry
 from link import signals as sig
 
 SIGNALS = (

@@ -15,8 +15,8 @@ on one figure only; each figure is the median (min, max) over --runs.
    - udp:       bare datagrams, no MAVLink (the transport's ceiling on this machine);
    - pymavlink: pack ODOMETRY / SET_ACTUATOR_CONTROL_TARGET with pymavlink, parse with
                 parse_buffer; no project code (the floor the issue compares against);
-   - codec:     the project's Endpoint and codec (link.endpoint, link.codec) with the lean
-                per-step path (link.lean) and, as `codec-pymavlink`, without it;
+   - codec:     the project's Endpoint and codec (link.wire.endpoint, link.wire.codec) with the lean
+                per-step path (link.wire.lean) and, as `codec-pymavlink`, without it;
    - pieces:    one lockstep step of the project's own per-step pieces and nothing else: the
                 vehicle side steps the default scenario's Plant and encodes its ODOMETRY, the
                 autopilot side decodes it (PymavlinkCodec, lean path), runs AutopilotCore and
@@ -30,7 +30,7 @@ on one figure only; each figure is the median (min, max) over --runs.
 3. Real time (--realtime S > 0): `auv-hil --mode realtime` for S s at dt = 1 ms, quiet and
    then beside --load CPU-bound processes (as root, both also with `--rt-priority`): the
    vehicle's step-start lateness (jitter), state-to-command latency and missed steps
-   (plant_sim.timing), and the CPU the two processes used per wall second (what busy waiting
+   (plant_sim.firmware.timing), and the CPU the two processes used per wall second (what busy waiting
    costs). Beside each, the same conditions for a bare loop (`floor`): two Python processes,
    one sending a datagram at each 1 ms deadline (asleep until the busy wait before it, then
    polling, as the vehicle does), the other answering at once; a step is missed when the
@@ -70,9 +70,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # run as a script 
 from pymavlink.dialects.v20 import common as mavlink2
 
 import link  # noqa: F401  (MAVLINK20 before pymavlink)
-from link import messages as m
-from link.codec import PymavlinkCodec
-from link.endpoint import Endpoint, WaitConfig
+from link.wire import messages as m
+from link.wire.codec import PymavlinkCodec
+from link.wire.endpoint import Endpoint, WaitConfig
 
 HOST = "127.0.0.1"
 BUSY_S = WaitConfig().busy_wait_s  # the endpoints' default busy wait
@@ -80,7 +80,7 @@ REPLY_TIMEOUT_S = 1.0  # one round trip; longer is a failure
 SERVER_IDLE_S = 3.0  # a server ends after this long without a datagram
 SERVER_READY_S = 30.0  # wall s for a server to start and say its port
 CONTROLS = (0.1, -0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-COV_UNKNOWN = [math.nan] + [0.0] * 20  # as link.codec sends it (trailing zeros truncated)
+COV_UNKNOWN = [math.nan] + [0.0] * 20  # as link.wire.codec sends it (trailing zeros truncated)
 WAITS = {"sleep": 0.0, "poll": BUSY_S}
 PINGPONGS = ("udp/sleep", "udp/poll", "pymavlink/sleep", "pymavlink/poll",
              "codec-pymavlink/poll", "codec/poll", "pieces/poll")
@@ -175,7 +175,7 @@ def _pymavlink_answer() -> Callable[[bytes], bytes | None]:
 def _pieces_answer() -> Callable[[bytes], bytes | None]:
     """The autopilot's per-step pieces (CoSimulation.answer): decode ODOMETRY, measure, the law,
     encode the command."""
-    from autopilot.launch.cosim import CoSimulation, tables_for
+    from autopilot.study.cosim import CoSimulation, tables_for
 
     return CoSimulation(tables_for()).answer
 
@@ -263,7 +263,7 @@ def codec_client(port: int, busy: float, lean: bool) -> Client:
 def pieces_client(port: int, busy: float) -> Client:
     """The vehicle's per-step pieces (CoSimulation.publish and apply): its state's ODOMETRY out;
     the command in, applied, a step."""
-    from autopilot.launch.cosim import CoSimulation, tables_for
+    from autopilot.study.cosim import CoSimulation, tables_for
 
     sim = CoSimulation(tables_for())
 
@@ -433,7 +433,7 @@ def _profiled(cmd: list[str], out: Path) -> list[str]:
 
 def profile_hil(duration: float, timeout: float) -> None:
     from autopilot.launch import hil
-    from link.transport import free_port
+    from link.wire.transport import free_port
 
     args = hil.parser().parse_args(["--duration", str(duration)])
     plan = hil.plan(args)
@@ -487,8 +487,8 @@ def print_hil_detail(name: str, runs: list[dict[str, Any]]) -> None:
 
 
 def memory_per_step() -> None:
-    from autopilot.core import TRACE_FIELDS
-    from plant_sim.publisher import Trace
+    from autopilot.control.core import TRACE_FIELDS
+    from plant_sim.firmware.publisher import Trace
 
     print(f"\nmemory per step (float64 arrays): vehicle trace {8 * len(Trace.FIELDS)} B, "
           "vehicle timing 16 B, "

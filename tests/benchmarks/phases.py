@@ -57,9 +57,9 @@ def _dump():
 
 
 if _out and _side in ("autopilot", "plant_sim"):
-    from link.codec import PymavlinkCodec
-    from link.endpoint import Endpoint
-    from link.tlog import TlogWriter
+    from link.wire.codec import PymavlinkCodec
+    from link.wire.endpoint import Endpoint
+    from link.wire.tlog import TlogWriter
 
     _wrap(Endpoint, "poll", "Endpoint.poll (receive, decode, tlog)")
     _wrap(PymavlinkCodec, "decode", "  PymavlinkCodec.decode")
@@ -67,10 +67,10 @@ if _out and _side in ("autopilot", "plant_sim"):
     _wrap(PymavlinkCodec, "encode", "  PymavlinkCodec.encode")
     _wrap(TlogWriter, "write", "TlogWriter.write")
     if _side == "autopilot":
-        from autopilot.core import AutopilotCore
-        from autopilot.intake import Intake
-        from autopilot.loop import ControlLoop
-        from autopilot.recorder import Recorder
+        from autopilot.control.core import AutopilotCore
+        from autopilot.runtime.intake import Intake
+        from autopilot.runtime.loop import ControlLoop
+        from autopilot.recording.recorder import Recorder
 
         _wrap(ControlLoop, "_dispatch", "ControlLoop._dispatch (all of a poll's handling)")
         _wrap(Intake, "sort", "  Intake.sort")
@@ -78,9 +78,9 @@ if _out and _side in ("autopilot", "plant_sim"):
         _wrap(AutopilotCore, "step", "    AutopilotCore.step (the law)")
         _wrap(Recorder, "step", "    Recorder.step (after the send)")
     else:
-        from plant_sim.plant import Plant
-        from plant_sim.publisher import Publisher
-        from plant_sim.vehicle import Vehicle
+        from plant_sim.model.plant import Plant
+        from plant_sim.firmware.publisher import Publisher
+        from plant_sim.firmware.vehicle import Vehicle
 
         _wrap(Vehicle, "_handle_all", "Vehicle._handle_all (all of a poll's handling)")
         _wrap(Vehicle, "handle", "  Vehicle.handle")

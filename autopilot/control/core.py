@@ -1,0 +1,119 @@
+"""One control step with no I/O: telemetry in, rudder command out.
+
+The process loop (autopilot.runtime.loop) and the in-process loops of tests and studies call the
+same code, so a trajectory over UDP can be compared with one in memory step for step.
+"""
+
+from __future__ import annotations
+
+import math
+from array import array
+from collections import namedtuple
+
+import numpy as np
+
+from autopilot.control.estimation import AccelerationEstimator
+from autopilot.controllers.base import Controller, Measurement, saturate
+from autopilot.guidance.reference import Reference
+from link import signals as sig
+from link.description.scale import Scale
+from link.wire import messages as m
+
+
+def measurement_from_odometry(od: m.Odometry, t: float | None = None) -> Measurement:
+    """ODOMETRY carries body-frame velocities over ground: ydot = u sin psi + v cos psi (9).
+
+    `t` is the run time of the state (model s); by default the vehicle's own stamp.
+    """
+    psi = od.yaw
+    return Measurement(t=od.time_s if t is None else t, y=od.y, psi=psi, v=od.v, r=od.r,
+                       ydot=od.u * math.sin(psi) + od.v * math.cos(psi))
+
+
+def unwrap_yaw(psi: float, previous: float | None) -> float:
+    """`psi` moved by whole turns to within pi of `previous`: a continuous heading from
+    wrapped samples (ATTITUDE's yaw is -pi..pi, as is ODOMETRY's quaternion). A sample within
+    pi of the previous one is returned unchanged, so a continuous heading is untouched."""
+    if previous is None:
+        return psi
+    d = psi - previous
+    if -math.pi <= d <= math.pi or not math.isfinite(d):
+        return psi
+    return previous + math.remainder(d, 2 * math.pi)
+
+
+def measurement_from_ned(att: m.Attitude, pos: m.LocalPositionNed, t: float | None = None) -> Measurement:
+    """ATTITUDE + LOCAL_POSITION_NED (what ArduPilot sends): body sway from NED velocity.
+
+    psi is the wire's yaw (-pi..pi); AutopilotCore.step makes it continuous (unwrap_yaw)."""
+    psi = att.yaw
+    v = -pos.vx * math.sin(psi) + pos.vy * math.cos(psi)
+    return Measurement(t=pos.time_s if t is None else t, y=pos.y, psi=psi, v=v, r=att.yawspeed, ydot=pos.vy)
+
+
+def to_model(meas: Measurement, scale: Scale) -> Measurement:
+    """A measurement off the wire (SI) in the model's units (the prime system, eqs 3-4): lengths
+    over L, speeds over U, the yaw rate over U/L, accelerations over U^2/L; angles unchanged.
+    `meas.t` is already run time in model seconds (the loop divides by L/U)."""
+    L, U = scale.length, scale.speed
+    acc = U * U / L
+    return Measurement(meas.t, meas.y / L, meas.psi, meas.v / U, meas.r / scale.rate, meas.ydot / U,
+                       meas.ydd / acc, meas.psidd * L * L / (U * U))
+
+
+# The trace's columns, names of link.signals: alpha_s_cmd, alpha_b_cmd are the commanded rudders.
+TRACE_FIELDS = (sig.T, sig.Y, sig.PSI, sig.Y_D, sig.PSI_D, sig.E_Y, sig.E_PSI,
+                sig.ALPHA_S_CMD, sig.ALPHA_B_CMD)
+TraceRow = namedtuple("TraceRow", TRACE_FIELDS)  # one step of the trace, read by name
+
+
+class AutopilotCore:
+    """Reference + controller + per-step trace of what was measured and commanded."""
+
+    def __init__(self, controller: Controller, reference: Reference, dt: float,
+                 estimator: AccelerationEstimator | None = None, rudder_limit: float | None = None) -> None:
+        self.controller, self.reference, self.dt_nominal = controller, reference, dt
+        self.estimator = estimator  # ydd, psidd for the adaptive laws' regressor
+        self.rudder_limit = rudder_limit  # rad; commands beyond are scaled down (base.saturate)
+        self.saturated = False
+        # Flat float64 rows of TRACE_FIELDS: 72 B a step, where a list of tuples took 434 B
+        # (tests/benchmarks/soak.py measured the growth over an hour of model time).
+        self._rows = array("d")
+        self.last: TraceRow | None = None  # the latest row, for telemetry
+        self._t_prev: float | None = None
+        self._psi_prev: float | None = None  # the last heading controlled on (unwrapped), kept over resync
+        self._dt_first = dt  # s: the step's dt when there is no previous sample
+
+    @property
+    def steps(self) -> int:
+        return len(self._rows) // len(TRACE_FIELDS)
+
+    def resync(self, period: float | None = None) -> None:
+        """Forget the previous sample: the next step's dt is `period` (the measured control
+        period; the nominal one if not given), and filters start afresh."""
+        self._t_prev = None
+        self._dt_first = self.dt_nominal if period is None else period
+        if self.estimator is not None:
+            self.estimator.reset()
+
+    def step(self, meas: Measurement) -> tuple[float, float]:
+        t, t_prev = meas.t, self._t_prev
+        ref = self.reference(t)
+        dt = self._dt_first if t_prev is None else t - t_prev
+        self._t_prev = t
+        psi = unwrap_yaw(meas.psi, self._psi_prev)
+        if psi != meas.psi:
+            meas = meas._replace(psi=psi)
+        self._psi_prev = psi
+        if self.estimator is not None:
+            meas = self.estimator(meas, dt)
+        alpha_s, alpha_b = self.controller.update(meas, ref, dt)
+        alpha_s, alpha_b, self.saturated = saturate(alpha_s, alpha_b, self.rudder_limit)
+        y, y_d, psi_d = meas.y, ref.y_d, ref.psi_d
+        self.last = row = TraceRow(t, y, psi, y_d, psi_d, y - y_d, psi - psi_d, alpha_s, alpha_b)
+        self._rows.extend(row)
+        return alpha_s, alpha_b
+
+    def trace(self) -> dict[str, np.ndarray]:
+        data = np.frombuffer(self._rows, dtype=float).reshape(-1, len(TRACE_FIELDS)).copy()
+        return {name: data[:, i] for i, name in enumerate(TRACE_FIELDS)}

@@ -1,0 +1,1 @@
+"""Where the vehicle should be: reference trajectories with their derivatives."""

@@ -1,0 +1,115 @@
+"""Reference trajectories y_d(t), psi_d(t) with analytic first and second derivatives."""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import NamedTuple, Protocol
+
+
+class ReferenceError(ValueError):
+    """A reference that cannot be flown as configured."""
+
+
+class ReferenceSample(NamedTuple):
+    """Desired sway position (m) and heading (rad) with their time derivatives.
+
+    A named tuple (immutable, read by name) rather than a frozen dataclass: one is built every
+    control step, and a frozen dataclass's construction costs three times as much."""
+
+    y_d: float
+    ydot_d: float
+    ydd_d: float
+    psi_d: float
+    psidot_d: float
+    psidd_d: float
+
+
+class Reference(Protocol):
+    def __call__(self, t: float) -> ReferenceSample: ...
+
+
+@dataclass(frozen=True, slots=True)
+class SineReference:
+    """y_d = a_y sin(w_y t), psi_d = a_psi sin(w_psi t).
+
+    The paper's task (section IV-B) is a_y = 2 m, w_y = 2 rad/s, a_psi = 1 rad,
+    w_psi = 2 rad/s; MODEL.md section 3 shows it needs rudder angles of order 100 rad.
+    """
+
+    a_y: float = 2.0  # m
+    w_y: float = 2.0  # rad/s
+    a_psi: float = 1.0  # rad
+    w_psi: float = 2.0  # rad/s
+
+    def __post_init__(self) -> None:
+        for name in ("a_y", "w_y", "a_psi", "w_psi"):
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                raise ReferenceError(f"reference {name} must be finite, got {value}")
+        if abs(self.a_psi) >= math.pi / 2:
+            raise ReferenceError(
+                f"heading amplitude a_psi = {self.a_psi} rad reaches +/-pi/2, where the sway "
+                "feedback linearization (division by cos psi) is singular"
+            )
+
+    def __call__(self, t: float) -> ReferenceSample:
+        a_y, w_y, a_psi, w_psi = self.a_y, self.w_y, self.a_psi, self.w_psi
+        sy, cy = math.sin(w_y * t), math.cos(w_y * t)
+        sp, cp = math.sin(w_psi * t), math.cos(w_psi * t)
+        # positional, in field order (y_d, ydot_d, ydd_d, psi_d, psidot_d, psidd_d): once a step,
+        # and keywords make the construction nearly twice as slow
+        return ReferenceSample(a_y * sy, a_y * w_y * cy, -a_y * w_y**2 * sy,
+                               a_psi * sp, a_psi * w_psi * cp, -a_psi * w_psi**2 * sp)
+
+
+@dataclass(frozen=True, slots=True)
+class AlignedSineReference:
+    """y_d = a_y sin(w_y t) with the heading along the path, psi_d = atan(ydot_d / u).
+
+    The vehicle then points where it goes and needs little sway; unlike the paper's
+    independent y and psi references, this one is within reach of +/-0.4 rad rudders.
+    """
+
+    a_y: float = 1.0  # m
+    w_y: float = 0.3  # rad/s
+    u: float = 1.0  # m/s, cruise speed
+
+    def __post_init__(self) -> None:
+        for name in ("a_y", "w_y", "u"):
+            if not math.isfinite(getattr(self, name)):
+                raise ReferenceError(f"reference {name} must be finite")
+        if self.u <= 0:
+            raise ReferenceError(f"cruise speed u must be positive, got {self.u}")
+
+    def __call__(self, t: float) -> ReferenceSample:
+        a, w, u = self.a_y, self.w_y, self.u
+        s, c = math.sin(w * t), math.cos(w * t)
+        g, g1, g2 = a * w * c / u, -a * w * w * s / u, -a * w**3 * c / u  # g = ydot_d / u
+        k = 1.0 + g * g
+        # y_d, ydot_d, ydd_d, psi_d, psidot_d, psidd_d (positional, as in SineReference)
+        return ReferenceSample(a * s, a * w * c, -a * w * w * s,
+                               math.atan(g), g1 / k, g2 / k - 2.0 * g * g1 * g1 / (k * k))
+
+
+PAPER_REFERENCE = SineReference()
+"""y_d = 2 sin 2t, psi_d = sin 2t (section IV-B)."""
+
+FLYABLE_REFERENCE = AlignedSineReference(a_y=1.0, w_y=0.3)
+"""A reference within the authority of +/-0.4 rad rudders (used by the realistic scenario)."""
+
+INSIDE_REFERENCE = AlignedSineReference(a_y=0.5, w_y=0.4)
+"""The authority scenarios' reference: the plant's demand on it is 32 % of +/-0.4 rad and 3 % of
+2 rad/s (the bow rudder; autopilot.study.authority), leaving the rest for a current and errors."""
+
+
+class ReferenceName(enum.StrEnum):
+    PAPER = "paper"  # y_d = 2 sin 2t, psi_d = sin 2t (section IV)
+    FLYABLE = "flyable"  # what rudders limited to +/-0.4 rad can follow
+    INSIDE = "inside"  # well inside their authority: y_d = 0.5 sin 0.4t, heading along the path
+
+
+REFERENCES: dict[ReferenceName, Reference] = {ReferenceName.PAPER: PAPER_REFERENCE,
+                                              ReferenceName.FLYABLE: FLYABLE_REFERENCE,
+                                              ReferenceName.INSIDE: INSIDE_REFERENCE}

@@ -1,0 +1,1 @@
+"""What a run leaves: the rerun recording, the summary and its metrics."""

@@ -1,0 +1,85 @@
+"""The run as the recording shows it: per-step signals, path points, link health, progress.
+
+Every time given to the recording is run time (autopilot.runtime.timebase); link health is wall time.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from array import array
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+from autopilot.control.core import TraceRow
+from autopilot.controllers.base import Measurement
+from link import signals as sig
+
+if TYPE_CHECKING:  # rerun is imported only by a process that records (its import takes 0.7 s)
+    from autopilot.recording.rerun_stream import Telemetry
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(slots=True)
+class LinkHealth:
+    """Wall-clock figures of the link, reported per second and in the summary."""
+
+    steps: int = 0
+    window_start: float = 0.0
+    window_steps: int = 0
+    compute_s: float = 0.0  # telemetry arrival -> command sent, summed
+    step_intervals: array = field(default_factory=lambda: array("d"))  # wall s between states, 8 B each
+
+
+class Recorder:
+    def __init__(self, tel: Telemetry, map_every: int, progress: float | None) -> None:
+        self.tel, self.map_every, self.progress_every = tel, map_every, progress
+        self.health = LinkHealth()
+        self._last_arrival: float | None = None
+        self._next_progress = progress or 0.0
+
+    def step(self, meas: Measurement, north: float, alpha: tuple[float, float], row: TraceRow,
+             terms: dict[str, float], arrived: float, now: float,
+             link_figures: Callable[[], dict[str, float]]) -> None:
+        """One controlled step: alpha as sent (rad), `row` the core's trace row, arrived/now wall s."""
+        h = self.health
+        h.compute_s += now - arrived
+        h.steps += 1
+        if self._last_arrival is not None:
+            h.step_intervals.append(arrived - self._last_arrival)
+        self._last_arrival = arrived
+        # Entity paths are the names of link.signals (the trace row is core.TRACE_FIELDS).
+        values = {sig.Y: row.y, sig.PSI: row.psi, sig.Y_D: row.y_d, sig.PSI_D: row.psi_d, sig.E_Y: row.e_y,
+                  sig.E_PSI: row.e_psi, sig.ALPHA_S_CMD: alpha[0], sig.ALPHA_B_CMD: alpha[1]}
+        values.update(terms)
+        self.tel.scalars(meas.t, values)
+        if h.steps % self.map_every == 1:
+            # The reference gives y_d only: the desired path is drawn at the vehicle's north.
+            self.tel.path_point(meas.t, "map/actual", north, meas.y)
+            self.tel.path_point(meas.t, "map/desired", north, row.y_d)
+        self._health_window(now, meas.t, link_figures)
+        self._progress(meas.t)
+
+    def _progress(self, t: float) -> None:
+        every = self.progress_every
+        if every and t >= self._next_progress:
+            log.info("run time %.3f s", t)
+            self._next_progress = (math.floor(t / every) + 1) * every
+
+    def _health_window(self, now: float, t: float, link_figures: Callable[[], dict[str, float]]) -> None:
+        h = self.health
+        h.window_steps += 1
+        if now - h.window_start >= 1.0:
+            rate = h.window_steps / (now - h.window_start) if h.window_start else 0.0
+            recent = h.step_intervals[-h.window_steps:] or [0.0]
+            self.tel.scalars(t, {"link/rate_hz": rate, "link/step_latency_ms": 1e3 * max(recent),
+                                 **link_figures()})
+            h.window_start, h.window_steps = now, 0
+
+    def event(self, t: float, text: str, level: str = "INFO") -> None:
+        self.tel.event(t, text, level)
+
+    def scalars(self, t: float, values: dict[str, float]) -> None:
+        self.tel.scalars(t, values)

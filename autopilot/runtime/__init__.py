@@ -1,0 +1,2 @@
+"""The autopilot process on the wire: discovery, arming, the control loop, preflight, actuator
+profiles, watches."""

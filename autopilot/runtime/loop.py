@@ -1,0 +1,340 @@
+"""The autopilot process's loop: find the vehicle, arm it, control on each new state for
+`duration` s of run time, disarm. All waits are bounded and read the injected clock.
+
+The pieces: Intake sorts what the link brings (autopilot.runtime.intake), TimeBase turns the
+vehicle's stamps into run time and measures the period (autopilot.runtime.timebase), Supervisor
+watches the wall clock and the vehicle's arming (autopilot.runtime.supervisor), Recorder writes the
+recording (autopilot.recording.recorder). This module decides what to do:
+
+- commands go to the vehicle found (its system and component id), stamped with the
+  vehicle time of the state they answer (lockstep matches on it);
+- a gap of more than GAP_PERIODS measured periods restarts the controller's time base, so
+  no law integrates across it; a vehicle restart is said, the time base re-anchored, the
+  vehicle armed again;
+- the vehicle disarmed by someone else: said, and the run ends with ControlLostError
+  (exit 3), unless `rearm` allows one re-arm; a run that controlled nothing is an error too;
+- no telemetry for `hold_timeout`: neutral commands until it returns; for
+  `telemetry_timeout`: PeerLostError.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import TYPE_CHECKING, Any
+
+from autopilot.control.core import AutopilotCore, to_model
+from autopilot.recording.recorder import Recorder
+from autopilot.runtime import preflight
+from autopilot.runtime.actuation import Actuation
+from autopilot.runtime.intake import Intake, Poll, State
+from autopilot.runtime.loop_config import LoopConfig
+from autopilot.runtime.session import Session
+from autopilot.runtime.supervisor import Supervisor
+from autopilot.runtime.timebase import TimeBase
+from link import signals as sig
+from link.description.scale import NONDIMENSIONAL, Scale
+from link.program.clock import WALL, Clock
+from link.program.process import ControlLostError
+from link.wire import messages as m
+from link.wire import sanity
+from link.wire.endpoint import Endpoint
+
+if TYPE_CHECKING:  # rerun is imported only by a process that records (its import takes 0.7 s)
+    from autopilot.recording.rerun_stream import Telemetry
+
+log = logging.getLogger(__name__)
+
+
+def printable(text: str) -> str:
+    """`text` with every non-printable character (ESC, CR, BEL, ...) written as an escape,
+    so what a vehicle says cannot move the cursor, clear or retitle an operator's terminal."""
+    if text.isprintable():
+        return text
+    return "".join(ch if ch.isprintable() else ascii(ch)[1:-1] for ch in text)
+VEHICLE_COUNTERS = ("errors_comm", "signing", "authority", "values", "failsafes")  # its SYS_STATUS
+
+
+class ControlLoop:
+    def __init__(self, cfg: LoopConfig, core: AutopilotCore, actuation: Actuation, endpoint: Endpoint,
+                 telemetry: Telemetry, clock: Clock = WALL, scale: Scale = NONDIMENSIONAL) -> None:
+        self.cfg, self.core, self.link, self.clock = cfg, core, endpoint, clock
+        self.session = Session(cfg, actuation, endpoint, clock, self._pump)
+        # The wire is SI, the laws and run time the model's (link.description.scale.Scale): vehicle
+        # seconds are model seconds times T = L / U
+        self.scale, self.T, self._scaled = scale, scale.time, not scale.unit
+        self.intake = Intake()
+        self.timebase = TimeBase(core.dt_nominal * self.T)  # on the vehicle's stamps
+        self.supervisor = Supervisor(cfg.hold_timeout, cfg.telemetry_timeout, clock.now())
+        self.recorder = Recorder(telemetry, cfg.map_every, cfg.progress)
+        self.tel = telemetry
+        self._last_command: tuple[m.Message, ...] | None = None  # the last step's, per the profile
+        self._deferred: tuple[Poll, float] | None = None  # a state received while arming
+        self.t = 0.0  # run time of the last state controlled on
+        self.resyncs = 0
+        self.restarts = 0
+        self.rearms = 0
+        self._rearm_reason: str | None = None
+        self.vehicle_counts: dict[str, int] = {}
+
+    @property
+    def health(self) -> Any:
+        return self.recorder.health
+
+    @property
+    def refused(self) -> Any:
+        return self.intake.refused
+
+    @property
+    def act(self) -> Actuation:
+        return self.session.act
+
+    @property
+    def vehicle(self) -> tuple[int, int] | None:
+        """(system, component) of the vehicle found: the only one listened to and commanded."""
+        return self.session.vehicle
+
+    @vehicle.setter
+    def vehicle(self, ids: tuple[int, int]) -> None:
+        self.session.target(ids)
+        self.intake.vehicle = ids
+
+    @property
+    def end(self) -> float:
+        """Run time (s) of the run's end: states from here on are past it."""
+        return self.cfg.duration - 0.5 * self.timebase.period / self.T
+
+    @property
+    def done(self) -> bool:
+        return self.t >= self.end
+
+    # --- connection and arming (the session) ----------------------------------------------
+    def wait_for_vehicle(self) -> tuple[int, int]:
+        self.vehicle = self.session.find()
+        return self.vehicle
+
+    def _pump(self, received: list[m.Received]) -> None:
+        """What arrives while the session waits: handled, states deferred until armed."""
+        self._dispatch(received, control=False)
+
+    def set_armed(self, arm: bool) -> bool:
+        if not arm:
+            self.supervisor.released()
+        accepted = self.session.arm(arm)
+        if arm and accepted:
+            self.supervisor.armed(self.clock.now())
+        return accepted
+
+    def engage(self) -> None:
+        name = self.session.engage(self._send_neutral)
+        if name is not None:
+            self.recorder.event(self.t, f"mode {name}")
+
+    def _answer_deferred(self) -> None:
+        """A lockstep vehicle publishes its first state as it acknowledges the arming, often in
+        the same poll as the ACK: answered now, not after its 0.25 s resend (a vehicle in real
+        time may have sent newer ones since: the newest is answered)."""
+        if self._deferred is None:
+            return
+        self._dispatch(self.link.poll(), control=False)  # a newer state meanwhile (real time) replaces it
+        deferred, self._deferred = self._deferred, None
+        self._control(*deferred)
+
+    # --- messages ----------------------------------------------------------------------
+    def _dispatch(self, received: list[m.Received], control: bool = True) -> None:
+        now = self.clock.now()
+        poll = self.intake.sort(received, now, self.timebase.period)
+        for msg in poll.others:
+            self._on_other(msg)
+        if poll.heard and self.supervisor.state(now):
+            log.info("telemetry regained at run time %.3f s; commanding again", self.t)
+            self.recorder.event(self.t, "telemetry regained")
+        if not control:
+            if poll.newest is not None:
+                self._deferred = (poll, now)  # came with the arming: answered once armed (set_armed)
+            return
+        self._deferred = None
+        if poll.newest is not None:
+            self._control(poll, now)
+        elif poll.repeat and self._last_command is not None:
+            self._send_all(self._last_command)  # the vehicle said a state again: our answer was lost
+
+    def _control(self, poll: Poll, arrived: float) -> None:
+        assert poll.newest is not None
+        if poll.restart_from_us is not None:
+            self._on_restart(poll)
+        self._on_state(poll.newest, arrived)
+        if poll.skipped is not None:
+            self._count_skipped(poll.skipped)
+
+    def _count_skipped(self, stamps: list[int]) -> None:
+        """States a backlog held, overtaken by the newest: `skipped` counts those of the run,
+        run time 0 up to its end (with the states controlled, every state the run was sent)."""
+        end, run_time = self.end, self.timebase.run_time
+        run = sum(1 for us in stamps if 0.0 <= run_time(us) / self.T < end)
+        if run:
+            self.refused["skipped"] += run
+
+    def _on_other(self, msg: m.Message) -> None:
+        if isinstance(msg, m.ActuatorOutputs):
+            self._on_outputs(msg)
+        elif isinstance(msg, m.CommandAck):
+            self.session.acked(msg)
+        elif isinstance(msg, m.StatusText):
+            level = "WARN" if msg.severity <= m.MAV_SEVERITY_WARNING else "INFO"
+            text = printable(msg.text)  # the vehicle's bytes never reach a terminal as control codes
+            self.recorder.event(self.t, text, level)
+            log.info("vehicle says: %s", text)
+        elif isinstance(msg, m.Heartbeat):
+            self.supervisor.heartbeat(msg.armed, self.clock.now())
+        elif isinstance(msg, m.SysStatus):
+            self._on_sys_status(msg)
+
+    def _on_restart(self, poll: Poll) -> None:
+        assert poll.newest is not None and poll.restart_from_us is not None
+        self.restarts += 1
+        text = (f"vehicle restarted: its time went from {poll.restart_from_us * 1e-6:.3f} s back to "
+                f"{poll.newest.stamp_us * 1e-6:.3f} s")
+        log.warning(text)
+        self.recorder.event(self.t, text, "WARN")
+        self.timebase.restart(poll.newest.stamp_us)
+        self.intake.last_us = -1
+        self.intake.candidate = None
+        self._last_command = None
+        self.core.resync(self.timebase.period / self.T)
+        self.supervisor.disarmed_at = None  # a rebooted vehicle is disarmed: the restart explains it
+        self._rearm_reason = "the restarted vehicle"
+
+    def _on_outputs(self, msg: m.ActuatorOutputs) -> None:
+        if self.timebase.started and len(msg.outputs) > m.RUDDER_BOW and \
+                sanity.finite(msg.time_s, *msg.outputs[:2]):
+            fs = self.act.full_scale  # the actual rudders, as the vehicle reports them (link.signals)
+            self.recorder.scalars(self.timebase.run_time(round(msg.time_s * 1e6)) / self.T,
+                                  {sig.ALPHA_S: m.from_normalized(msg.outputs[m.RUDDER_STERN], fs),
+                                   sig.ALPHA_B: m.from_normalized(msg.outputs[m.RUDDER_BOW], fs)})
+
+    def _on_sys_status(self, msg: m.SysStatus) -> None:
+        counts = dict(zip(VEHICLE_COUNTERS, (msg.errors_comm, *msg.errors_count), strict=True))
+        if counts != self.vehicle_counts:
+            self.vehicle_counts = counts
+            self.recorder.scalars(self.t, {f"vehicle/refused/{k}": float(v) for k, v in counts.items()})
+
+    def _on_state(self, state: State, arrived: float) -> None:
+        if self.timebase.take(state.stamp_us):
+            self.resyncs += 1
+            self.core.resync(self.timebase.period / self.T)  # back after a gap: no law integrates across it
+            log.info("telemetry gap of %.3f s of vehicle time; time base re-synchronised",
+                     (state.stamp_us - self.intake.last_us) * 1e-6)
+        self.intake.last_us = state.stamp_us
+        t = self.timebase.run_time(state.stamp_us) / self.T
+        self.t = t
+        if self.done:
+            return
+        meas = state.measurement(t)
+        north = state.north
+        if self._scaled:
+            meas, north = to_model(meas, self.scale), north / self.scale.length
+        alpha_s, alpha_b = self.core.step(meas)
+        if not (math.isfinite(alpha_s) and math.isfinite(alpha_b)):
+            self.refused["controller_nonfinite"] += 1
+            if self.refused["controller_nonfinite"] == 1:
+                log.warning("non-finite controller output at run time %.3f s; sending neutral", t)
+            alpha_s = alpha_b = 0.0
+        self._last_command = self.act.messages(state.stamp_us, alpha_s, alpha_b)
+        self._send_all(self._last_command)
+        self.recorder.step(meas, north, (alpha_s, alpha_b), self.core.last,
+                           self.core.controller.terms(), arrived, self.clock.now(), self._link_figures)
+
+    def _send_all(self, messages: tuple[m.Message, ...]) -> None:
+        for msg in messages:
+            self.link.send(msg)
+
+    def _send_neutral(self) -> None:
+        """Neutral rudders, stamped with the last state controlled on (the profile's messages)."""
+        self._send_all(self.act.messages(max(self.intake.last_us, 0), 0.0, 0.0))
+
+    def _link_figures(self) -> dict[str, float]:
+        """For the recording's once-a-second link health (asked only then)."""
+        refused = sum(v for k, v in self.refused.items() if "/" not in k)
+        return {"link/lost": float(self.link.codec.stats.lost), "link/refused": float(refused)}
+
+    # --- the wall clock ------------------------------------------------------------------
+    def _check_silence(self, now: float) -> None:
+        sup = self.supervisor
+        holding = sup.holding
+        if not sup.silence(now, self.t):
+            return
+        if not holding:
+            log.warning("no telemetry for %.3f s: rudders neutral until it returns", sup.hold_latencies[-1])
+            self.recorder.event(self.t, "telemetry lost: commanding neutral rudders", "WARN")
+        self._send_neutral()
+
+    def _check_disarm(self, now: float) -> None:
+        if not self.supervisor.disarm_due(now):
+            return
+        if self.intake.candidate is not None:
+            # States of a new time base are coming in: if they turn out to be a restart, the
+            # restart explains the disarm. Look again in DISARM_SETTLE_S.
+            self.supervisor.disarmed_at = now
+            return
+        self.supervisor.disarmed_at = None
+        text = f"the vehicle was disarmed at run time {self.t:.3f} s, not by this autopilot"
+        log.warning(text)
+        self.recorder.event(self.t, text, "WARN")
+        if not self.cfg.rearm or self.rearms:
+            raise ControlLostError(f"{text}; ending the run"
+                                   + ("" if self.cfg.rearm else " (--rearm allows one re-arm)"))
+        self.rearms += 1
+        self._rearm_reason = "the vehicle disarmed by another"
+
+    def _rearm(self) -> None:
+        reason, self._rearm_reason = self._rearm_reason, None
+        if not self.set_armed(True):
+            raise ControlLostError(f"{reason} did not accept the arm command")
+        self.engage()  # a rebooted vehicle is back in its boot mode
+        self._answer_deferred()
+        self.recorder.event(self.t, f"armed again ({reason})")
+
+    # --- the run ------------------------------------------------------------------------
+    def run(self) -> None:
+        self.wait_for_vehicle()
+        if self.cfg.preflight:
+            preflight.check(self.session)  # a state, fast enough: else no arming
+        if not self.set_armed(True):
+            raise ControlLostError("the vehicle did not accept the arm command")
+        self.recorder.event(self.t, "armed")
+        self.engage()
+        self._answer_deferred()  # the state that came with the arming (or the mode): the run's first
+        self.supervisor.state(self.clock.now())
+        while not self.done:
+            wait = min(0.1, self.supervisor.wake(self.clock.now()) + 1e-4)
+            self._dispatch(self.link.receive(wait))
+            now = self.clock.now()
+            self._check_silence(now)
+            self._check_disarm(now)
+            if self._rearm_reason is not None:
+                self._rearm()
+            self.session.send_heartbeat(now)
+        self.set_armed(False)
+        self.recorder.event(self.t, "disarmed")
+
+    def check_controlled(self) -> None:
+        """A run that controlled nothing is an error, however it ended."""
+        if self.core.steps == 0:
+            raise ControlLostError("no state of the vehicle was controlled in this run")
+
+    def time_bases(self) -> dict[str, Any]:
+        tb = self.timebase
+        return {"run_time_s": self.t, "vehicle_time_at_run_start_s": tb.vehicle_start_s,
+                "vehicle_time_last_s": tb.last_us * 1e-6 if tb.started else None,
+                "period_s": tb.period, "period_nominal_s": tb.nominal_period}
+
+    def safety(self) -> dict[str, Any]:
+        """What was refused, held and re-synchronised: for the summary."""
+        sup = self.supervisor
+        return {"refused": dict(sorted(self.refused.items())), "holds": len(sup.hold_latencies),
+                "neutral_sent": sup.neutral_sent,
+                "hold_latency_s": [round(x, 6) for x in sup.hold_latencies],
+                "hold_timeout_s": self.cfg.hold_timeout, "resyncs": self.resyncs,
+                "vehicle_restarts": self.restarts, "rearms": self.rearms,
+                "vehicle_reported": self.vehicle_counts}

@@ -1,0 +1,51 @@
+"""What a reference asks of the rudders: the plant's inverse along it (the scenarios inside authority).
+
+On the reference the errors are zero, so feedback linearization with the exact model commands
+exactly the plant's inverse there; it is FL's steady demand, and what any law that tracks must
+apply. Along y_d(t), psi_d(t) with a constant current (vc_n, vc_e), eqs (7)-(12) give
+    r = psidot_d,  rdot = psidd_d,
+    v = (ydot_d - vc_e - u sin psi_d) / cos psi_d           (9), sway relative to the water
+    vdot = (ydd_d - u r cos psi_d + v r sin psi_d) / cos psi_d  (12), the current constant
+    alpha = B^-1 ([vdot, rdot] - A u [v, r]) / u^2          (10)-(11)
+and the rates by differences. The scenarios `authority` and `authority_current`
+(link.description.scenarios) are sized by it; tests/test_authority_scenarios.py checks it against FL's
+commands on the plant.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from autopilot.guidance.reference import Reference
+from link.description.coefficients import Coefficients
+
+
+@dataclass(frozen=True, slots=True)
+class Demand:
+    """Peak |alpha| (rad) and peak |alpha'| (rad/s) of each rudder (stern, bow) over a window."""
+
+    angle: tuple[float, float]
+    rate: tuple[float, float]
+
+    def fraction(self, limit: float, rate_limit: float) -> tuple[float, float]:
+        """(angle, rate) of the busier rudder as fractions of the rudders' limits."""
+        return max(self.angle) / limit, max(self.rate) / rate_limit
+
+
+def demand(reference: Reference, plant: Coefficients, duration: float, u: float = 1.0, vc_e: float = 0.0,
+           dt: float = 1e-3) -> Demand:
+    """The plant's inverse along `reference` over [0, duration) (s), with an east current vc_e (m/s)."""
+    b_inv, a = np.linalg.inv(plant.B()), plant.A()
+    alpha = []
+    for k in range(round(duration / dt)):
+        s = reference(k * dt)
+        c, sn, r = math.cos(s.psi_d), math.sin(s.psi_d), s.psidot_d
+        v = (s.ydot_d - vc_e - u * sn) / c
+        vdot = (s.ydd_d - u * r * c + v * r * sn) / c
+        alpha.append(b_inv @ (np.array([vdot, s.psidd_d]) - u * (a @ np.array([v, r]))) / (u * u))
+    x = np.array(alpha)
+    peak, rate = np.max(np.abs(x), axis=0), np.max(np.abs(np.diff(x, axis=0)), axis=0) / dt
+    return Demand((float(peak[0]), float(peak[1])), (float(rate[0]), float(rate[1])))

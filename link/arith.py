@@ -1,0 +1,34 @@
+"""Arithmetic over floats or arrays alike: the few operations whose spelling differs.
+
+An equation written once with `ops.cos`, `ops.clip`, ... serves the scalar engines (plain
+floats, FLOATS: the fastest per step) and the batched ones (numpy arrays, one element per
+vehicle, ARRAYS). +, -, *, / and abs() already mean the same on both.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+def _clip_float(x: float, lo: float, hi: float) -> float:
+    return min(max(x, lo), hi)
+
+
+def _clip_array(x: Any, lo: Any, hi: Any) -> Any:
+    return np.minimum(np.maximum(x, lo), hi)
+
+
+@dataclass(frozen=True, slots=True)
+class Arith:
+    cos: Callable[[Any], Any]
+    sin: Callable[[Any], Any]
+    clip: Callable[[Any, Any, Any], Any]  # clip(x, lo, hi); lo, hi may be +/-inf
+
+
+FLOATS = Arith(math.cos, math.sin, _clip_float)
+ARRAYS = Arith(np.cos, np.sin, _clip_array)

@@ -1,0 +1,84 @@
+"""The study's scenarios and the presets layered under a config file and the flags.
+
+A scenario is a table per section (vehicle side: plant, rudders; autopilot side: control,
+run) that each side reads its own sections from. Presets and scenarios are data, layered
+under a config file and the flags (link.config.options.merge).
+
+A config file (`--config FILE`, TOML or JSON) holds the same sections, e.g.
+
+    [rudders]
+    limit = 0.4
+    [plant.current]
+    mean = 0.2
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+from link.config.options import OptionError, Options, Table, merge, read_table
+from link.description.rudders import RUDDER_PRESETS
+
+
+@dataclass(frozen=True, slots=True)
+class Scenario:
+    """A column of the comparison study: tables for the sections both sides read."""
+
+    name: str
+    description: str
+    tables: dict[str, Table]  # read only (a dict, not a mapping proxy: runs are sent to workers)
+
+
+def _scenario(name: str, description: str, **tables: Table) -> Scenario:
+    return Scenario(name, description, tables)
+
+
+SCENARIOS: MappingProxyType[str, Scenario] = MappingProxyType({s.name: s for s in (
+    _scenario("nominal", "the paper's task, exact model"),
+    _scenario("model_off", "controller's model 30 % off the plant", control={"nominal_scale": 1.3}),
+    _scenario("current", "ocean current 0.2 m/s east + Gauss-Markov (sigma 0.05)",
+              plant={"current": {"mean": 0.2, "sigma": 0.05, "v_max": 0.4, "seed": 1}}),
+    _scenario("drift", "plant coefficients drift +30 % over 10 s",
+              plant={"drift": {"delta": 0.3, "ramp_time": 10.0}}),
+    _scenario("drag", "cross-flow drag on (unmodelled)", plant={"drag": {}}),
+    _scenario("realistic", "rudders +/-0.4 rad, 2 rad/s, lag 0.1 s; flyable reference, psi0 = 20 deg",
+              rudders=RUDDER_PRESETS["realistic"], plant={"psi0": 20.0}, run={"reference": "flyable"}),
+    # Inside authority (issue 13): the plant's demand on the reference, computed by
+    # autopilot.study.authority, is 32 % of the rudders' +/-0.4 rad and 3 % of their 2 rad/s;
+    # with the current at its clip (0.025 m/s, held by sway: the heading is the reference's) 69 %.
+    # psi0 = 11.31 deg starts on the reference's heading, atan(0.2): a start 3.7 deg off it
+    # saturates the rudders and leaves the laws at lambda 10/15 in a limit cycle at the limits;
+    # 8.7 deg off, or 0.2 m off, leaves every law saturated for good (measured, 60 s runs).
+    _scenario("authority", "realistic rudders; y_d = 0.5 sin 0.4t (demand 32 % of the limit), started "
+              "on its heading",
+              rudders=RUDDER_PRESETS["realistic"], plant={"psi0": 11.31}, run={"reference": "inside"}),
+    _scenario("authority_current", "as authority, current 0.015 m/s east + Gauss-Markov (sigma 0.003), "
+              "at most 0.025 m/s (demand <= 69 %)", rudders=RUDDER_PRESETS["realistic"],
+              plant={"psi0": 11.31, "current": {"mean": 0.015, "sigma": 0.003, "v_max": 0.025, "seed": 1}},
+              run={"reference": "inside"}),
+)})
+
+
+def add_preset_arguments(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("presets (layered: scenario, then --rudders, then --config, then the flags)")
+    g.add_argument("--scenario", choices=list(SCENARIOS), help="a scenario of the study (default: none)")
+    g.add_argument("--rudders", choices=list(RUDDER_PRESETS), help="rudder preset (default: paper)")
+    g.add_argument("--config", type=Path, metavar="FILE",
+                   help="TOML or JSON: a table per section, keys as the flags below (default: none)")
+
+
+def layered(options: Options, ns: argparse.Namespace) -> dict[str, Table]:
+    """The tables of `options`' sections: scenario < rudder preset < config file < flags."""
+    names = [s.name for s in options.sections]
+    scenario = SCENARIOS[ns.scenario].tables if getattr(ns, "scenario", None) else {}
+    preset = {"rudders": RUDDER_PRESETS[ns.rudders]} if getattr(ns, "rudders", None) else {}
+    file: dict[str, Any] = read_table(ns.config) if getattr(ns, "config", None) else {}
+    foreign = sorted(set(file) - set(names))
+    if foreign:
+        raise OptionError(f"unknown section(s) {', '.join(foreign)} in {ns.config}; "
+                          f"known: {', '.join(names)}")
+    return merge({k: v for k, v in scenario.items() if k in names}, preset, file, options.tables(ns))

@@ -1,0 +1,108 @@
+"""The MAVLink parameter protocol for the vehicle's live settings: list, read, set.
+
+Each parameter reads and writes one setting of the running vehicle through a getter and a
+setter; a value outside its range (or not finite, or not an integer where one is due) is
+refused: the setting is unchanged, the answer is a PARAM_VALUE with the value in force (as
+ArduPilot's GCS_Param.cpp does for a rejected set) and a STATUSTEXT naming the problem.
+
+Value encoding on the wire (the float param_value): PX4 puts an integer's bits into the
+float (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE), ArduPilot the integer's value cast to
+float (PARAM_ENCODE_C_CAST); the flavor says which (plant_sim.firmware.flavor).
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from link.wire import messages as m
+
+Reply = Callable[[m.Message], None]
+Say = Callable[[int, str], None]
+
+
+@dataclass(frozen=True, slots=True)
+class Param:
+    name: str  # at most 16 characters (param_id)
+    type: int  # m.MAV_PARAM_TYPE_REAL32 or _INT32
+    lo: float
+    hi: float
+    get: Callable[[], float]
+    set: Callable[[float], None]
+    doc: str = ""
+    check: Callable[[float], str | None] | None = None  # a rule across parameters, beyond the range
+
+    def problem(self, value: float) -> str | None:
+        """Why `value` cannot be set, or None."""
+        if not math.isfinite(value):
+            return f"{self.name}: {value} is not a finite number"
+        if self.type != m.MAV_PARAM_TYPE_REAL32 and value != round(value):
+            return f"{self.name}: {value} is not an integer"
+        if not self.lo <= value <= self.hi:
+            return f"{self.name}: {value:g} outside {self.lo:g}..{self.hi:g}"
+        why = self.check(value) if self.check is not None else None
+        return f"{self.name}: {why}" if why else None
+
+
+def encode(value: float, ptype: int, bytewise: bool) -> float:
+    """A parameter's value as the float param_value carries it."""
+    if ptype == m.MAV_PARAM_TYPE_REAL32 or not bytewise:
+        return float(value)
+    return struct.unpack("<f", struct.pack("<i", int(value)))[0]
+
+
+def decode(wire: float, ptype: int, bytewise: bool) -> float:
+    if ptype == m.MAV_PARAM_TYPE_REAL32 or not bytewise:
+        return wire
+    if not math.isfinite(wire) and not math.isnan(wire):
+        return wire
+    return float(struct.unpack("<i", struct.pack("<f", wire))[0])
+
+
+class ParamServer:
+    def __init__(self, params: list[Param], bytewise: bool, say: Say) -> None:
+        if len({p.name for p in params}) != len(params) or any(len(p.name) > 16 for p in params):
+            raise ValueError("parameter names must be unique and at most 16 characters")
+        self.params = sorted(params, key=lambda p: p.name)
+        self.by_name = {p.name: p for p in self.params}
+        self.bytewise, self.say = bytewise, say
+        self.refused = 0
+
+    def value_of(self, p: Param) -> m.ParamValue:
+        index = self.params.index(p)
+        return m.ParamValue(p.name, encode(p.get(), p.type, self.bytewise), p.type, len(self.params), index)
+
+    def handle(self, msg: m.Message, reply: Reply) -> bool:
+        """Answer a PARAM_* request (True), or leave the message alone (False)."""
+        if isinstance(msg, m.ParamRequestList):
+            for p in self.params:
+                reply(self.value_of(p))
+        elif isinstance(msg, m.ParamRequestRead):
+            p = self._find(msg.name, msg.index)
+            if p is not None:
+                reply(self.value_of(p))  # an unknown name gets no answer (PX4 and ArduPilot alike)
+        elif isinstance(msg, m.ParamSet):
+            self._set(msg, reply)
+        else:
+            return False
+        return True
+
+    def _find(self, name: str, index: int) -> Param | None:
+        if index >= 0:
+            return self.params[index] if index < len(self.params) else None
+        return self.by_name.get(name)
+
+    def _set(self, msg: m.ParamSet, reply: Reply) -> None:
+        p = self.by_name.get(msg.name)
+        if p is None:
+            return  # unknown: no PARAM_VALUE, so the ground station's set times out (as PX4's)
+        value = decode(msg.value, p.type, self.bytewise)
+        problem = p.problem(value)
+        if problem is None:
+            p.set(value)
+        else:
+            self.refused += 1
+            self.say(m.MAV_SEVERITY_WARNING, f"refused {problem}")
+        reply(self.value_of(p))  # the value in force: the new one, or the old one kept

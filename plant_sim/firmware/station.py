@@ -1,0 +1,124 @@
+"""What every ground station asks of a vehicle: its version, a message now, a message's rate.
+
+Answered for anyone who addresses the vehicle (they change nothing but what a link is sent),
+on the link the request came on. The conventions are ArduPilot's GCS_Common.cpp and PX4's
+mavlink_receiver.cpp, which agree here:
+- MAV_CMD_REQUEST_MESSAGE (param1: the message id): ACCEPTED and the message, FAILED for a
+  message this vehicle cannot send;
+- MAV_CMD_SET_MESSAGE_INTERVAL (param1 id, param2 interval in us: -1 stop, 0 the default):
+  DENIED for an id it does not stream or a negative interval other than -1; intervals are
+  clamped to 1 ms .. 60 s, and counted in steps of model time (the vehicle's clock);
+- MAV_CMD_GET_HOME_POSITION (deprecated, still sent) and MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
+  (param1 = 1) as REQUEST_MESSAGE for HOME_POSITION and AUTOPILOT_VERSION;
+- MISSION_REQUEST_LIST: MISSION_COUNT 0 (the vehicle keeps no mission; its capabilities say so);
+- TIMESYNC with tc1 = 0: answered with the vehicle's time since boot (ns) and ts1 echoed;
+  PING to all (targets 0/0): answered to its sender, time and sequence echoed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from link.wire import messages as m
+from link.wire.endpoint import Endpoint
+from plant_sim.firmware import publisher as pub
+from plant_sim.firmware.flavor import Flavor
+from plant_sim.firmware.publisher import Out, Publisher
+from plant_sim.model.plant import PlantState
+
+SOFTWARE_VERSION = (0, 1, 0)  # the simulator's, in AUTOPILOT_VERSION.flight_sw_version
+FIRMWARE_VERSION_TYPE_DEV = 0
+MAX_INTERVAL_S = 60.0  # ArduPilot's cap
+
+
+def software_version() -> int:
+    """flight_sw_version as PX4 and MAVSDK read it: major, minor, patch, type, a byte each."""
+    major, minor, patch = SOFTWARE_VERSION
+    return (major << 24) | (minor << 16) | (patch << 8) | FIRMWARE_VERSION_TYPE_DEV
+
+
+class Station:
+    def __init__(self, flavor: Flavor, publisher: Publisher, system: int, dt: float,
+                 state: Callable[[], PlantState], status: Callable[[], m.SysStatus]) -> None:
+        self.flavor, self.publisher, self.dt = flavor, publisher, dt
+        self.state, self.status = state, status
+        self.pending: list[tuple[Endpoint, m.Message]] = []
+        self.version = m.AutopilotVersion(flavor.capabilities, software_version(),
+                                          uid=0x4155_5600_0000_0000 | system)  # "AUV", then our id
+        self.commands: dict[int, Callable[[m.CommandLong, Endpoint], int]] = {
+            m.MAV_CMD_REQUEST_MESSAGE: self._request_message,
+            m.MAV_CMD_GET_HOME_POSITION: lambda c, link: self._send(pub.HOME_POSITION, link),
+            m.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._capabilities,
+            m.MAV_CMD_SET_MESSAGE_INTERVAL: self._set_interval,
+        }
+
+    def answer(self, msg: m.Message, rx: m.Received, link: Endpoint, now_s: float) -> bool:
+        """The requests that are messages, not commands; `now_s`: the vehicle's time since boot."""
+        if isinstance(msg, m.MissionRequestList):
+            link.send(m.MissionCount(0, rx.system, rx.component, msg.mission_type))
+        elif isinstance(msg, m.Timesync):
+            if msg.tc1 == 0:
+                link.send(m.Timesync(round(now_s * 1e9), msg.ts1))
+        elif isinstance(msg, m.Ping):
+            if msg.target_system == 0 and msg.target_component == 0:  # a request (PX4 answers it so)
+                link.send(m.Ping(msg.time_usec, msg.seq, rx.system, rx.component))
+        else:
+            return False
+        return True
+
+    def message(self, msg_id: int) -> m.Message | None:
+        if msg_id == pub.AUTOPILOT_VERSION:
+            return self.version
+        if msg_id == pub.SYS_STATUS:
+            return self.status()
+        return self.publisher.build(msg_id, self.state())
+
+    def _send(self, msg_id: int, link: Endpoint) -> int:
+        msg = self.message(msg_id)
+        if msg is None:
+            return m.MAV_RESULT_FAILED
+        self.pending.append((link, msg))
+        return m.MAV_RESULT_ACCEPTED
+
+    def after_ack(self) -> None:
+        """The messages asked for go after the COMMAND_ACK, as ArduPilot's queue sends them."""
+        for link, msg in self.pending:
+            link.send(msg)
+        self.pending.clear()
+
+    def _request_message(self, cmd: m.CommandLong, link: Endpoint) -> int:
+        msg_id = cmd.params[0]
+        if not (msg_id == msg_id and 0 <= msg_id < 2**24):  # NaN, or no message id
+            return m.MAV_RESULT_DENIED
+        return self._send(int(msg_id), link)
+
+    def _capabilities(self, cmd: m.CommandLong, link: Endpoint) -> int:
+        return self._send(pub.AUTOPILOT_VERSION, link) if cmd.params[0] == 1.0 else m.MAV_RESULT_FAILED
+
+    def _set_interval(self, cmd: m.CommandLong, link: Endpoint) -> int:
+        msg_id, interval_us = cmd.params[0], cmd.params[1]
+        out = self._out(link)
+        if out is None or not (msg_id == msg_id and interval_us == interval_us):  # NaN
+            return m.MAV_RESULT_DENIED
+        msg_id = int(msg_id)
+        if msg_id == pub.SYS_STATUS:
+            if interval_us > 0:
+                out.sys_status.period = min(max(interval_us * 1e-6, 1e-3), MAX_INTERVAL_S)
+            return m.MAV_RESULT_ACCEPTED if interval_us >= -1 else m.MAV_RESULT_DENIED
+        if msg_id not in self.publisher.builders or (interval_us < 0 and interval_us != -1):
+            return m.MAV_RESULT_DENIED
+        if interval_us == -1:
+            every: int | None = 0
+        elif interval_us == 0:
+            every = None
+        else:
+            seconds = min(max(interval_us * 1e-6, 1e-3), MAX_INTERVAL_S)
+            every = max(1, round(seconds / self.dt))
+        self.publisher.set_every(out, msg_id, every)
+        return m.MAV_RESULT_ACCEPTED
+
+    def _out(self, link: Endpoint) -> Out | None:
+        for out in self.publisher.outs:
+            if out.link is link:
+                return out
+        return None
