@@ -23,12 +23,21 @@ def _clip_array(x: Any, lo: Any, hi: Any) -> Any:
     return np.minimum(np.maximum(x, lo), hi)
 
 
+def _away_float(x: float, floor: float) -> float:
+    return math.copysign(floor, x) if abs(x) < floor else x
+
+
+def _away_array(x: Any, floor: float) -> Any:
+    return np.where(np.abs(x) < floor, np.copysign(floor, x), x)
+
+
 @dataclass(frozen=True, slots=True)
 class Arith:
     cos: Callable[[Any], Any]
     sin: Callable[[Any], Any]
     clip: Callable[[Any, Any, Any], Any]  # clip(x, lo, hi); lo, hi may be +/-inf
+    away: Callable[[Any, float], Any]  # away(x, floor): x, or +/-floor where |x| < floor
 
 
-FLOATS = Arith(math.cos, math.sin, _clip_float)
-ARRAYS = Arith(np.cos, np.sin, _clip_array)
+FLOATS = Arith(math.cos, math.sin, _clip_float, _away_float)
+ARRAYS = Arith(np.cos, np.sin, _clip_array, _away_array)

@@ -124,7 +124,7 @@ def full_v(run: Run, gamma: tuple[float, ...]) -> np.ndarray:
 
 
 def test_parameters_are_inv_b_and_inv_b_a_of_model_md() -> None:
-    # MODEL.md section 5: inv(B) = [[2.187832, -0.262665], [3.460838, 0.410136]],
+    # docs/model.md section 5: inv(B) = [[2.187832, -0.262665], [3.460838, 0.410136]],
     # -inv(B)(A + [[0,1],[0,0]]) = [[2.742351, -1.846507], [5.879728, -1.873880]].
     expected = (2.187832, 2.742351, -1.846507, 0.262665, -3.460838, 5.879728, -1.873880, 0.410136)
     np.testing.assert_allclose(P_TRUE, expected, rtol=0, atol=1e-6)

@@ -28,14 +28,14 @@ LAUNCHERS: dict[str, set[str]] = {
 
 # What each package holds at its top: subpackages (one kind of thing each) and modules.
 MAP: dict[str, set[str]] = {
-    "link": {"config", "program", "description", "signals.py", "wire"},
+    "link": {"arith.py", "config", "program", "description", "signals.py", "wire"},
     "plant_sim": {"model", "firmware", "config.py", "cli.py", "__main__.py"},
     "autopilot": {"guidance", "controllers", "control", "recording", "runtime", "config.py", "study",
                   "launch", "cli.py", "replay.py", "__main__.py"},
 }
 # Bottom first: a module may import its own layer and those before it, never one after.
 LAYERS: dict[str, list[set[str]]] = {
-    "link": [{"config"}, {"program"}, {"description"}, {"signals"}, {"wire"}],
+    "link": [{"arith"}, {"config"}, {"program"}, {"description"}, {"signals"}, {"wire"}],
     "plant_sim": [{"model"}, {"firmware"}, {"config"}, {"cli", "__main__"}],
     "autopilot": [{"guidance"}, {"controllers"}, {"control"}, {"recording"}, {"runtime"}, {"config"},
                   {"study", "launch", "cli", "replay", "__main__"}],

@@ -1,4 +1,4 @@
-"""Feedback linearization with the exact model follows eqs (23)-(24) (MODEL.md section 4)."""
+"""Feedback linearization with the exact model follows eqs (23)-(24) (docs/model.md section 4)."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""The coefficient type and the plant against known answers (MODEL.md sections 1-2)."""
+"""The coefficient type and the plant against known answers (docs/model.md sections 1-2)."""
 
 import math
 

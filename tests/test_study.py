@@ -22,7 +22,7 @@ def test_estimates_stay_in_the_box_and_finite(scenario, case):
     assert r["inside_box"], r
     # det(H_hat) = (p1 p8 - p4 p5) / cos psi; the box keeps p1 p8 - p4 p5 at >= 5 % of the
     # nominal (ParameterBox): never singular. The nominal is the project's, from the paper's
-    # coefficients; it must still be the 1.806 that MODEL.md's inv(B) gives (1 / det B). In
+    # coefficients; it must still be the 1.806 that docs/model.md's inv(B) gives (1 / det B). In
     # model_off the box is built around the controller's scaled model (1.28), so there this
     # bound is stricter than the box's own guarantee.
     assert round(NOMINAL_DET, 3) == 1.806

@@ -1,6 +1,6 @@
 """Accelerations from telemetry: filtered derivatives of ydot and r.
 
-The adaptive law's regressor needs the measured ydd and psidd (MODEL.md section 5). No
+The adaptive law's regressor needs the measured ydd and psidd (docs/model.md section 5). No
 MAVLink message carries an angular acceleration, and a vehicle that sends only ATTITUDE and
 LOCAL_POSITION_NED has no accelerometer data at all, so the autopilot differentiates what
 every vehicle sends: ydd from the east speed over ground, psidd from the yaw rate.

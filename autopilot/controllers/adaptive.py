@@ -1,4 +1,4 @@
-"""Adaptive computed-torque law, section III-B, eqs (25)-(45) as corrected in MODEL.md section 5.
+"""Adaptive computed-torque law, section III-B, eqs (25)-(45) as corrected in docs/model.md section 5.
 
 Parameterisation, derived again from eqs (10)-(12) (the printed p_i table has typos: p7 reads
 b21 a21 - b21 where b21 a12 + b21 belongs). With w1 = (ydd + v r sin psi) / cos psi,
@@ -328,7 +328,7 @@ class AdaptiveComputedTorque:
                  hold_without_acceleration: bool = False) -> None:
         phi1, phi2 = _per_channel("phi", phi, 2)
         self.design = Design(lambda1, lambda2, phi1, phi2, form)  # refuses non-SPR gains
-        self._fl = FeedbackLinearization(nominal, lambda1, lambda2, u)  # outer loop (21)-(22)
+        self.outer = FeedbackLinearization(nominal, lambda1, lambda2, u)  # outer loop (21)-(22)
         self.nominal, self.u, self.scheme = nominal, float(u), scheme
         self.gamma = _per_channel("gamma", gamma, N_PARAMS)  # diag Gamma of eq (44)
         self.p_nominal = nominal_parameters(nominal, u)
@@ -340,7 +340,7 @@ class AdaptiveComputedTorque:
         self.rudder_limit = rudder_limit  # rad, None = unbounded
         self.freeze_when_saturated = freeze_when_saturated
         self.hold_without_acceleration = hold_without_acceleration
-        self._c = tuple(filter_coefficients(ph, form) for ph in (phi1, phi2))  # (c0, c1) per channel
+        self.y_filter = tuple(filter_coefficients(ph, form) for ph in (phi1, phi2))  # (c0, c1) per channel
         self._pch = self.design.channel_p()
         self.reset()
 
@@ -355,7 +355,7 @@ class AdaptiveComputedTorque:
                 f"p1 p8 - p4 p5 ranges over [{lo:.4g}, {hi:.4g}] in the box: H_hat could become singular "
                 f"(need the sign of {det0:.4g} and magnitude >= {margin:.4g})"
             )
-        self._det_min = margin
+        self.det_min = margin
 
     def reset(self) -> None:
         self.p_hat = list(self.p_hat0)
@@ -385,14 +385,14 @@ class AdaptiveComputedTorque:
         if not dt >= 0.0:
             raise ValueError(f"control period dt must be >= 0 s, got {dt}")
         e_y, e_ydot, e_psi, e_psidot = tracking_errors(meas, ref)  # eqs (19)-(20), plain floats
-        mu, nu = self._mu, self._nu = self._fl.outer_loop(e_y, e_ydot, e_psi, e_psidot, ref)  # (21)-(22)
+        mu, nu = self._mu, self._nu = self.outer.outer_loop(e_y, e_ydot, e_psi, e_psidot, ref)  # (21)-(22)
         psi, v, r = meas.psi, meas.v, meas.r
         c = math.cos(psi)
         c = math.copysign(COS_PSI_MIN, c) if abs(c) < COS_PSI_MIN else c
         vrs = v * r * math.sin(psi)
         alpha_s, alpha_b = rudders(self.p_hat, (mu + vrs) / c, v, r, nu)  # (29)-(30)
         alpha_s, alpha_b, self._saturated = saturate(alpha_s, alpha_b, self.rudder_limit)
-        (c0y, c1y), (c0p, c1p) = self._c
+        (c0y, c1y), (c0p, c1p) = self.y_filter
         self._y1 = c0y * e_y + c1y * e_ydot  # eq (35)
         self._y2 = c0p * e_psi + c1p * e_psidot
         self._v = _xpx(self._pch, e_y, e_ydot, e_psi, e_psidot)  # V of eq (36) without the p_tilde part
@@ -421,7 +421,7 @@ class AdaptiveComputedTorque:
         """One period of eq (44) (or 46) with projection on the box."""
         p, g = self.p_hat, self._gains
         det = b_inv_det(p)
-        if abs(det) < self._det_min:  # cannot happen inside a checked box; never invert near-singular
+        if abs(det) < self.det_min:  # cannot happen inside a checked box; never invert near-singular
             return
         # H_hat^-1 = cos psi / det * [[-p8, -p4], [-p5 / cos psi, -p1 / cos psi]]
         h11, h12, h21, h22 = -p[7] * c / det, -p[3] * c / det, -p[4] / det, -p[0] / det
@@ -431,7 +431,7 @@ class AdaptiveComputedTorque:
         self.regressor = w  # what this period's update saw (the study's excitation measure)
         z1, z2 = self._y1, self._y2
         if self.scheme is UpdateScheme.SEMI_IMPLICIT:
-            (_, c1y), (_, c1p) = self._c
+            (_, c1y), (_, c1p) = self.y_filter
             z1, z2 = implicit_in_update(h11, h12, h21, h22, w, g, dt, c1y, c1p, z1, z2)
         zeta_a = h11 * z1 + h21 * z2  # H_hat^-T z, one entry per row of W
         zeta_b = h12 * z1 + h22 * z2

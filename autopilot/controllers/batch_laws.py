@@ -22,9 +22,15 @@ from autopilot.controllers.adaptive import (
     rudders,
 )
 from autopilot.controllers.base import tracking_errors
-from autopilot.controllers.feedback_linearization import COS_PSI_MIN, FeedbackLinearization, outer_loop
+from autopilot.controllers.feedback_linearization import (
+    COS_PSI_MIN,
+    FeedbackLinearization,
+    invert,
+    outer_loop,
+)
 from autopilot.controllers.fuzzy import FuzzyAdaptiveComputedTorque, FuzzyGain
 from autopilot.guidance.reference import ReferenceSample
+from link.arith import ARRAYS
 
 
 def _col(values: Sequence[float]) -> np.ndarray:
@@ -56,11 +62,6 @@ def saturate(alpha_s: np.ndarray, alpha_b: np.ndarray, limit: np.ndarray) -> tup
     return s, b, over
 
 
-def _clamped_cos(psi: np.ndarray) -> np.ndarray:
-    c = np.cos(psi)
-    return np.where(np.abs(c) < COS_PSI_MIN, np.copysign(COS_PSI_MIN, c), c)
-
-
 class OuterLoop:
     """mu, nu of eqs (21)-(22) per vehicle (feedback_linearization.outer_loop over arrays)."""
 
@@ -78,20 +79,12 @@ class FeedbackLinearizationBatch:
 
     def __init__(self, laws: Sequence[FeedbackLinearization]) -> None:
         self.outer = OuterLoop(laws)
-        self.a = tuple(_col([getattr(f, n) for f in laws]) for n in ("_a11", "_a12", "_a21", "_a22"))
-        self.bi = tuple(_col([getattr(f, n) for f in laws]) for n in ("_bi11", "_bi12", "_bi21", "_bi22"))
+        self.a = tuple(_col(column) for column in zip(*(f.a for f in laws), strict=True))
+        self.b_inv = tuple(_col(column) for column in zip(*(f.b_inv for f in laws), strict=True))
 
     def update(self, m: MeasurementArrays, ref: ReferenceSample, dt: float) -> tuple[np.ndarray, np.ndarray]:
         mu, nu = self.outer(*tracking_errors(m, ref), ref)  # type: ignore[arg-type]
-        u, v, r = self.outer.u, m.v, m.r
-        c, s = _clamped_cos(m.psi), np.sin(m.psi)
-        a11, a12, a21, a22 = self.a
-        bi11, bi12, bi21, bi22 = self.bi
-        vdot_req = (mu + v * r * s) / c - u * r
-        f1 = vdot_req - a11 * u * v - a12 * u * r
-        f2 = nu - a21 * u * v - a22 * u * r
-        u2 = u * u
-        return (bi11 * f1 + bi12 * f2) / u2, (bi21 * f1 + bi22 * f2) / u2
+        return invert(mu, nu, self.outer.u, m.v, m.r, m.psi, self.a, self.b_inv, ARRAYS)  # type: ignore[arg-type]
 
 
 NEVER = (math.inf, math.inf, math.inf)  # a triangle no finite error is in: pads a singleton's rules
@@ -106,7 +99,7 @@ class FuzzyGainBatch:
     gain equals its scalar system's."""
 
     def __init__(self, gains: Sequence[FuzzyGain]) -> None:
-        plans = [g._plan for g in gains]
+        plans = [g.plan for g in gains]
         k_max = max(len(outputs) for _, _, outputs in plans)
         r_max = max(len(sets) for _, _, outputs in plans for _, sets in outputs)
         corners = np.empty((3, k_max, r_max, len(gains)))
@@ -147,14 +140,14 @@ class AdaptiveBatch:
         if len(schemes) != 1 or not all(law.hold_without_acceleration for law in laws):
             raise ValueError("an adaptive batch needs one update scheme and hold_without_acceleration")
         self.semi_implicit = schemes.pop() is UpdateScheme.SEMI_IMPLICIT
-        self.outer = OuterLoop([law._fl for law in laws])
+        self.outer = OuterLoop([law.outer for law in laws])
         self.p_hat = np.array([law.p_hat0 for law in laws]).T.copy()  # [8, N]
         self.lower = np.array([law.box.lower for law in laws]).T
         self.upper = np.array([law.box.upper for law in laws]).T
-        self.det_min = _col([law._det_min for law in laws])
+        self.det_min = _col([law.det_min for law in laws])
         self.gamma = np.array([law.gamma for law in laws]).T
-        (self.c0y, self.c1y), (self.c0p, self.c1p) = (
-            tuple(_col([law._c[ch][k] for law in laws]) for k in (0, 1)) for ch in (0, 1))  # Y = c0 e + c1 e'
+        (self.c0y, self.c1y), (self.c0p, self.c1p) = (  # Y = c0 e + c1 e'
+            tuple(_col([law.y_filter[ch][k] for law in laws]) for k in (0, 1)) for ch in (0, 1))
         self.limit = _col([np.inf if law.rudder_limit is None else law.rudder_limit for law in laws])
         self.freeze = np.array([law.freeze_when_saturated for law in laws])
         self._fuzzy = self._fuzzy(laws)
@@ -184,7 +177,7 @@ class AdaptiveBatch:
         e_y, e_ydot, e_psi, e_psidot = tracking_errors(m, ref)  # type: ignore[arg-type]
         mu, nu = self.outer(e_y, e_ydot, e_psi, e_psidot, ref)
         v, r = m.v, m.r
-        c = _clamped_cos(m.psi)
+        c = ARRAYS.away(np.cos(m.psi), COS_PSI_MIN)
         vrs = v * r * np.sin(m.psi)
         p = self.p_hat
         alpha_s, alpha_b = rudders(p, (mu + vrs) / c, v, r, nu)  # (29)-(30)

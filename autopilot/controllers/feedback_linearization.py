@@ -1,13 +1,15 @@
-"""Feedback linearization, section III-A, eqs (12)-(24) as corrected in MODEL.md section 4."""
+"""Feedback linearization, section III-A, eqs (12)-(24) as corrected in docs/model.md section 4."""
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 from autopilot.controllers.base import GainError, Measurement, check_positive, tracking_errors
 from autopilot.guidance.reference import ReferenceSample
+from link.arith import FLOATS, Arith
 from link.description.coefficients import Coefficients
+
+Quad = tuple[Any, Any, Any, Any]  # a 2x2 matrix row by row: floats, or arrays of vehicles
 
 PAPER_LAMBDA = 5.0  # 1/s, both channels: the paper's gain for this law (section IV-B)
 COS_PSI_MIN = 1e-3
@@ -22,6 +24,21 @@ def outer_loop(l1: Any, l2: Any, e_y: Any, e_ydot: Any, e_psi: Any, e_psidot: An
     mu = ref.ydd_d - 2.0 * l1 * e_ydot - l1 * l1 * e_y
     nu = ref.psidd_d - 2.0 * l2 * e_psidot - l2 * l2 * e_psi
     return mu, nu
+
+
+def invert(mu: Any, nu: Any, u: Any, v: Any, r: Any, psi: Any, a: Quad, b_inv: Quad,
+           ops: Arith = FLOATS) -> tuple[Any, Any]:
+    """Eqs (17)-(18): the rudder angles that give ydd = mu, psidd = nu, for the nominal A and
+    B^-1 (`a`, `b_inv`); floats, or arrays of vehicles with ops ARRAYS."""
+    c = ops.away(ops.cos(psi), COS_PSI_MIN)
+    s = ops.sin(psi)
+    a11, a12, a21, a22 = a
+    bi11, bi12, bi21, bi22 = b_inv
+    vdot_req = (mu + v * r * s) / c - u * r
+    f1 = vdot_req - a11 * u * v - a12 * u * r
+    f2 = nu - a21 * u * v - a22 * u * r
+    u2 = u * u
+    return (bi11 * f1 + bi12 * f2) / u2, (bi21 * f1 + bi22 * f2) / u2
 
 
 class FeedbackLinearization:
@@ -45,13 +62,13 @@ class FeedbackLinearization:
         self.u = check_positive("cruise speed u", u)
         self.nominal = nominal
         a, b = nominal.A(), nominal.B()
-        # Plain floats: about six times faster than 2x2 numpy arithmetic per step (DESIGN.md).
-        self._a11, self._a12, self._a21, self._a22 = (float(x) for x in a.ravel())
+        # Plain floats: about six times faster than 2x2 numpy arithmetic per step (docs/architecture.md).
+        self.a: Quad = tuple(float(x) for x in a.ravel())  # type: ignore[assignment]
         b11, b12, b21, b22 = (float(x) for x in b.ravel())
         det = b11 * b22 - b12 * b21
         if abs(det) < 1e-12:
             raise GainError("nominal rudder matrix B is singular")
-        self._bi11, self._bi12, self._bi21, self._bi22 = b22 / det, -b12 / det, -b21 / det, b11 / det
+        self.b_inv: Quad = (b22 / det, -b12 / det, -b21 / det, b11 / det)
         self.reset()
 
     def reset(self) -> None:
@@ -66,17 +83,8 @@ class FeedbackLinearization:
         return outer_loop(self.lambda1, self.lambda2, e_y, e_ydot, e_psi, e_psidot, ref)
 
     def invert(self, meas: Measurement, mu: float, nu: float) -> tuple[float, float]:
-        """Eqs (17)-(18): the rudder angles that give ydd = mu, psidd = nu."""
-        u, v, r = self.u, meas.v, meas.r
-        c = math.cos(meas.psi)
-        if abs(c) < COS_PSI_MIN:
-            c = math.copysign(COS_PSI_MIN, c)
-        s = math.sin(meas.psi)
-        vdot_req = (mu + v * r * s) / c - u * r
-        f1 = vdot_req - self._a11 * u * v - self._a12 * u * r
-        f2 = nu - self._a21 * u * v - self._a22 * u * r
-        u2 = u * u
-        return (self._bi11 * f1 + self._bi12 * f2) / u2, (self._bi21 * f1 + self._bi22 * f2) / u2
+        """Eqs (17)-(18) at this law's nominal model (invert)."""
+        return invert(mu, nu, self.u, meas.v, meas.r, meas.psi, self.a, self.b_inv)
 
     def update(self, meas: Measurement, ref: ReferenceSample, dt: float) -> tuple[float, float]:
         self._mu, self._nu = self.outer_loop(*tracking_errors(meas, ref), ref)

@@ -1,4 +1,4 @@
-"""Fuzzy adaptation gain, section III-C, eq (46), as read in MODEL.md section 6.
+"""Fuzzy adaptation gain, section III-C, eq (46), as read in docs/model.md section 6.
 
 Per channel (sway y, heading psi) a Mamdani system maps the tracking error e (m or rad) to an
 adaptation gain gamma: five triangular input sets NB, NS, ZE, PS, PB on e, five singleton
@@ -135,7 +135,7 @@ PAPER_RULES = RuleBase((("NB", "VS"), ("NS", "S"), ("ZE", "M"), ("PS", "L"), ("P
 """Section III-C as printed: signed error, NB -> VS ... PB -> VL."""
 
 MAGNITUDE_RULES = RuleBase((("NB", "VL"), ("NS", "M"), ("ZE", "S"), ("PS", "M"), ("PB", "VL")))
-"""|e| small -> small gain, large -> large: the usual design (MODEL.md section 6)."""
+"""|e| small -> small gain, large -> large: the usual design (docs/model.md section 6)."""
 
 # gamma / 4 .. 4 gamma around the paper's gamma (scaling by powers of 2 is exact in floats)
 DEFAULT_SINGLETONS = Singletons(tuple(PAPER_GAMMA * f for f in (0.25, 0.5, 1.0, 2.0, 4.0)))
@@ -152,7 +152,7 @@ class FuzzyGain:
     rules: RuleBase = PAPER_RULES
     # (lo, hi, ((singleton, ((left, peak, right), ...)), ...)): per output in order, the sets of
     # the rules concluding it, in rule order; the hot path's floats
-    _plan: tuple = field(init=False, repr=False, compare=False)
+    plan: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for lin, lout in self.rules.rules:
@@ -167,7 +167,7 @@ class FuzzyGain:
             (value, tuple((t.left, t.peak, t.right) for t in
                           (self.inputs[lin] for lin, lout in self.rules.rules if lout == label)))
             for label, value in zip(self.outputs.labels, self.outputs.values, strict=True))
-        object.__setattr__(self, "_plan", (*self.inputs.universe, outputs))
+        object.__setattr__(self, "plan", (*self.inputs.universe, outputs))
 
     def _check_coverage(self) -> None:
         # The total firing strength is piecewise linear with kinks only at set corners, so it is
@@ -181,7 +181,7 @@ class FuzzyGain:
 
     def __call__(self, e: float) -> float:
         """gamma(e): clamp, fuzzify (triangles), max-aggregate per singleton, centroid."""
-        lo, hi, outputs = self._plan
+        lo, hi, outputs = self.plan
         e = lo if e < lo else hi if e > hi else e  # clamp: the outer sets act as shoulders
         num = den = 0.0
         for value, sets in outputs:

@@ -35,7 +35,7 @@ class SineReference:
     """y_d = a_y sin(w_y t), psi_d = a_psi sin(w_psi t).
 
     The paper's task (section IV-B) is a_y = 2 m, w_y = 2 rad/s, a_psi = 1 rad,
-    w_psi = 2 rad/s; MODEL.md section 3 shows it needs rudder angles of order 100 rad.
+    w_psi = 2 rad/s; docs/model.md section 3 shows it needs rudder angles of order 100 rad.
     """
 
     a_y: float = 2.0  # m

@@ -1,6 +1,6 @@
-"""Launchers: the commands that start or join both sides (auv-hil, auv-compare) and the
-in-process co-simulation they, the tests and the benchmarks share (cosim).
+"""Launchers: auv-hil, which starts the simulated vehicle and the autopilot as two processes.
 
-Only these modules may see the simulator, through its public modules (plant_sim.config,
-plant_sim.model.plant, plant_sim.firmware.vehicle); the autopilot's own modules never do.
+Only this package and the study's co-simulation and batched runs may see the simulator, through
+its public modules (plant_sim.config, plant_sim.firmware.vehicle); the autopilot's own modules
+never do (tests/test_architecture.py).
 """

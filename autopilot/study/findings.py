@@ -1,4 +1,4 @@
-"""The README's findings tables, generated from a study's `study.json` (never typed by hand).
+"""The study's findings tables (docs/study.md), generated from `study.json` (never typed by hand).
 
     auv-compare --findings logs/study-<date-time>/study.json
 

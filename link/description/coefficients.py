@@ -1,6 +1,6 @@
 """Hydrodynamic coefficients of the horizontal-plane model, eqs (3)-(4), prime system.
 
-Values: the table of section IV-A of the paper as corrected in MODEL.md section 1 (the
+Values: the table of section IV-A of the paper as corrected in docs/model.md section 1 (the
 printed table names two coefficients Y_r and writes Y_psi, N_psidot where added-mass terms
 belong). The origin of the set is not verified: it is not the NPS AUV II set; its
 magnitudes match the DSRV-class models of Healey's NPS notes.
@@ -64,7 +64,7 @@ class Coefficients:
             )
 
     def mass_matrix(self) -> np.ndarray:
-        """M of MODEL.md section 2 (rigid body plus added mass)."""
+        """M of docs/model.md section 2 (rigid body plus added mass)."""
         return np.array(
             [
                 [self.m - self.Y_vdot, self.m * self.x_G - self.Y_rdot],

@@ -55,7 +55,7 @@ RUDDERS = Section("rudders", Rudders)  # both sides read this section
 
 
 RUDDER_PRESETS: MappingProxyType[str, Table] = MappingProxyType({
-    # The paper's task: no rudder limit, rate or lag (MODEL.md section 3).
+    # The paper's task: no rudder limit, rate or lag (docs/model.md section 3).
     "paper": {},
     # What a vehicle could fly: +/-0.4 rad (MSS uses 20 degrees), 0.1 s lag, 2 rad/s; the
     # range is the wire's full scale.
