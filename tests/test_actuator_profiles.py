@@ -78,6 +78,7 @@ def test_the_resolution_of_a_pwm_microsecond_is_stated_and_bounded():
     assert ActuatorConfig().resolution(1000.0) == pytest.approx(6e-5, rel=0.01)  # float32 of target
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("args", "says"), [
     (["--actuator", "do-set-actuator"], "lockstep needs a time-stamped rudder command"),
     (["--actuator", "rc-override", "--mode", "realtime"], "one PWM microsecond is 2.5 rad"),
@@ -121,6 +122,7 @@ def _undisturbed_hil(tmp_path: Path, name: str, *args: str) -> tuple[dict, dict]
     pytest.fail(f"{name}: the machine disturbed all {ATTEMPTS} real-time runs ({'; '.join(seen)})")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("flavor", "profile", "mode"), [
     ("px4", "do-set-actuator", "OFFBOARD"), ("ardupilot", "do-set-servo", "GUIDED"),
     ("ardupilot", "rc-override", "MANUAL")])

@@ -44,6 +44,7 @@ def _targets_from_autopilot(path) -> int:
 
 
 # --- 4: peers ---------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_an_unsigned_sender_gets_nothing_from_a_signed_autopilot(tmp_path, pair):
     key = tmp_path / "signing.key"
     write_key(key)
@@ -62,6 +63,7 @@ def test_an_unsigned_sender_gets_nothing_from_a_signed_autopilot(tmp_path, pair)
     assert s["t_end_s"] > 2.95 and s["e_y"]["steady"]["rms"] < 0.03, s
 
 
+@pytest.mark.slow
 def test_senders_on_16_ports_cannot_push_the_vehicle_out_of_the_peers(tmp_path, pair):
     p = pair(RT, AP, duration=3.0)
     p.ap_err.wait_for("run time 0.5", timeout=30)
@@ -154,6 +156,7 @@ def _spoofed_odometry(n: int, start_us: int, step_us: int) -> list[bytes]:
         nan_cov, nan_cov, 0, 0, 0).pack(mav) for k in range(n)]
 
 
+@pytest.mark.slow
 def test_spoofed_older_telemetry_is_no_restart(tmp_path, pair):
     duration = 4.0
     p = pair([*RT, "--boot-time", "100"], AP, duration=duration)
@@ -183,6 +186,7 @@ def _spoofed_disarm() -> bytes:
         mavlink2.MAVLink(None, 1, 191))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("vehicle_listens", [False, True], ids=["autopilot listens", "vehicle listens"])
 def test_a_spoofed_disarm_ends_the_run_with_exit_3(tmp_path, pair, vehicle_listens):
     p = pair(RT, AP, duration=30.0, vehicle_listens=vehicle_listens, vehicle_until=["--duration", "60"])
@@ -205,6 +209,7 @@ def test_a_spoofed_disarm_ends_the_run_with_exit_3(tmp_path, pair, vehicle_liste
     assert vehicle["refused"]["disarmed"] < 200  # 100 Hz for at most about a heartbeat
 
 
+@pytest.mark.slow
 def test_a_spoofed_disarm_is_rearmed_once_with_rearm(tmp_path, pair):
     p = pair(RT, [*AP, "--rearm"], duration=3.0, vehicle_until=["--duration", "60"])
     p.ap_err.wait_for("run time 1.000", timeout=30)

@@ -14,6 +14,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from link.wire import messages as m
@@ -40,6 +41,7 @@ def _texts(tlog) -> list[tuple[int, str]]:
 
 
 # --- (a) forged stamps: refused, counted, and the run goes on ---------------------------------
+@pytest.mark.slow
 def test_stamps_outside_the_window_are_refused_and_the_run_goes_on(tmp_path, pair):
     duration, boot = 3.0, 50.0
     p = pair(["--mode", "realtime", "--dt", "0.01", "--boot-time", str(boot)], ["--dt", "0.01"],
@@ -80,6 +82,7 @@ def test_stamps_outside_the_window_are_refused_and_the_run_goes_on(tmp_path, pai
 
 
 # --- (b) refused commands keep no link alive ------------------------------------------------
+@pytest.mark.slow
 def test_only_refused_commands_arriving_the_failsafe_engages(tmp_path, pair):
     timeout = 0.5
     p = pair(["--mode", "realtime", "--dt", "0.01", "--failsafe-timeout", str(timeout)], ["--dt", "0.01"],
@@ -169,6 +172,7 @@ def test_the_codec_saturates_every_integer_field_to_its_wire_range():
 
 
 # --- (d) a diverging plant ends the run, said, rather than crashing ----------------------------
+@pytest.mark.slow
 def test_a_diverging_plant_is_said_and_ends_the_vehicle_with_exit_3(tmp_path, pair):
     # Y_v > 0: negative sway damping, an unstable plant the controller's (paper) model does not
     # know of; the controller's large rudders drive its sway past any physical speed within ~1 s.

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from plant_sim.firmware.vehicle import Vehicle, VehicleConfig
@@ -38,6 +39,7 @@ def _second_controller_frames():
     return hello, out
 
 
+@pytest.mark.slow
 def test_second_controller_is_refused_and_still_hears_telemetry(tmp_path, pair):
     duration = 3.0
     p = pair(["--mode", "realtime", "--dt", "0.01"], ["--dt", "0.01"], duration=duration,
@@ -89,6 +91,7 @@ def test_authority_is_configurable_and_enforced_in_process(tmp_path):
         assert v.watch.last_heard == before + 1.0
 
 
+@pytest.mark.slow
 def test_controller_ids_are_validated():
     proc = run("plant_sim", "--controller-system", "0", "--check", timeout=60)
     assert proc.returncode == 2 and "controller ids must be system 1-255" in proc.stderr

@@ -32,6 +32,7 @@ from tests.procs import free_port, one_line_error, run
     ("autopilot.launch.hil", "auv-hil", ["--controller", "fuzzy", "--phi", "0"],
      r"phi\[0\] must be a positive"),
 ])
+@pytest.mark.slow
 def test_refused_with_one_line(module, prog, args, match):
     proc = run(module, *args, timeout=60)
     assert proc.returncode != 0
@@ -39,6 +40,7 @@ def test_refused_with_one_line(module, prog, args, match):
     assert re.search(match, line), line
 
 
+@pytest.mark.slow
 def test_port_in_use():
     port = free_port()
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as holder:
@@ -48,6 +50,7 @@ def test_port_in_use():
     assert f"UDP port {port} is already in use" in one_line_error(proc.stderr, "auv-autopilot")
 
 
+@pytest.mark.slow
 def test_no_vehicle_is_a_clear_timeout(tmp_path):
     port = free_port()
     proc = run("autopilot", "--connect", f"udpin:127.0.0.1:{port}", "--wait-timeout", "0.5",
@@ -56,6 +59,7 @@ def test_no_vehicle_is_a_clear_timeout(tmp_path):
     assert "no vehicle heartbeat" in one_line_error(proc.stderr, "auv-autopilot")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("content, match", [
     ('{"control": {"controller": "adaptive", "phy": 100}}', r"unknown key\(s\) phy in control"),
     ('{"control": {"controller": "pid"}}', "unknown controller 'pid'"),

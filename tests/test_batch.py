@@ -94,6 +94,7 @@ def _compare(ref: Any, got: Any, path: str, worst: list[float]) -> None:
         assert err <= TOL, f"{path}: scalar {ref!r}, batched {got!r}"
 
 
+@pytest.mark.slow  # eight in-process studies: minutes of CPU
 @pytest.mark.parametrize("scenario", list(SCENARIOS))
 def test_a_batch_is_the_scalar_co_simulation_on_the_same_draws(scenario):
     s, dt = SCENARIOS[scenario], 1e-3
@@ -139,6 +140,7 @@ def _study(tmp_path, name: str, *flags: str) -> dict[str, Any]:
     return {k: v for k, v in doc.items() if k != "wall_s"}
 
 
+@pytest.mark.slow
 def test_dask_gives_the_serial_results(tmp_path):
     from dask.distributed import LocalCluster
 
@@ -152,6 +154,7 @@ def test_dask_gives_the_serial_results(tmp_path):
     assert all(r["metrics"]["finite"] for r in serial["results"])
 
 
+@pytest.mark.slow
 def test_a_bad_scheduler_address_is_one_line():
     r = run("autopilot.study.command", "--draws", "2", "--duration", "0.1", "--scheduler", "nonsense")
     assert r.returncode == 2

@@ -77,6 +77,7 @@ def test_a_setting_where_a_law_left_the_task_does_not_count():
                                                                     "e_y": {"steady": {"rms": 0.05}}}})
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("flag", "says"), [("nope=1", "--sweep takes KEY=V1,V2"),
                                             ("phi=0.01", "not strictly positive real")])
 def test_a_bad_sweep_is_one_line(flag, says):

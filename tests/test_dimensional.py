@@ -31,6 +31,7 @@ def _hil(d: Path, *args: str) -> dict:
     return json.loads((d / "summary.json").read_text())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("length", "speed"), [(2.0, 1.0), (4.0, 8.0)])
 def test_a_run_scaled_by_powers_of_two_gives_the_same_errors(tmp_path, length, speed):
     base = _hil(tmp_path / "unit")
@@ -49,6 +50,7 @@ def test_a_run_scaled_by_powers_of_two_gives_the_same_errors(tmp_path, length, s
     assert s.yawspeed == np.float32(truth["r"][k] * speed / length)
 
 
+@pytest.mark.slow
 def test_the_remus600_description_tracks_its_scaled_reference(tmp_path):
     s = _hil(tmp_path / "remus", "--config", str(REMUS), "--scenario", "realistic", "--controller", "fl",
              "--duration", "10")
@@ -70,6 +72,7 @@ def test_rudder_rate_and_lag_are_si_and_become_model_units():
         plant_params({"scale": {"length": 0.0}})
 
 
+@pytest.mark.slow
 def test_a_bad_scale_is_one_line():
     r = run("autopilot.launch.hil", "--design-speed", "-1", timeout=60)
     assert r.returncode == 2 and "design speed must be a positive" in one_line_error(r.stderr, "auv-hil")

@@ -93,6 +93,7 @@ def test_delay_and_jitter_bound_each_release():
     assert len(sink.got) == 200 and sorted(sink.got) == datagrams(200) and sink.got != datagrams(200)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("flags, match", [
     (["--fault-loss", "1.5"], "--fault-loss is a probability in \\[0, 1\\], got 1.5"),
     (["--fault-jitter", "-0.1"], "--fault-jitter must be between 0 and 10 s"),
@@ -108,6 +109,14 @@ def test_bad_fault_flags_refused_with_one_line(flags, match):
 
 
 # --- runs -------------------------------------------------------------------------------------
+def ran_to_the_end(summary: dict, duration: float) -> bool:
+    """The loop ends normally only on a state at or past duration - half a period (ControlLoop.end):
+    exact whatever the load, where the last controlled step's time depends on what was skipped."""
+    time = summary["time"]
+    return time["run_time_s"] >= duration - 0.5 * time["period_s"]
+
+
+@pytest.mark.slow
 def test_realtime_tracking_under_10_percent_loss_and_20_ms_jitter(tmp_path):
     # 100 Hz: at 1 kHz, beside two CPU-bound processes on this 2-core machine, the autopilot
     # was once starved for the vehicle's 0.5 s failsafe timeout; 20 ms of jitter is 2 periods.
@@ -131,6 +140,7 @@ def test_realtime_tracking_under_10_percent_loss_and_20_ms_jitter(tmp_path):
     assert s["vehicle"]["failsafes"] == 0 and s["vehicle"]["nonfinite_state_values"] == 0
 
 
+@pytest.mark.slow
 def test_lockstep_is_deterministic_under_loss_duplication_and_reordering(tmp_path):
     duration = 1.0
     proc = run("autopilot.launch.hil", "--duration", str(duration), "--fault-loss", "0.02",
@@ -152,6 +162,7 @@ def _neutral(msgs):
 
 
 
+@pytest.mark.slow
 def test_vehicle_failsafe_within_timeout_plus_one_step_and_recovery(tmp_path, pair):
     timeout = 0.3
     p = pair(["--mode", "realtime", "--failsafe-timeout", str(timeout)], [], duration=5.0)
@@ -180,9 +191,10 @@ def test_vehicle_failsafe_within_timeout_plus_one_step_and_recovery(tmp_path, pa
     s = json.loads((tmp_path / "ap" / "summary.json").read_text())
     # The autopilot, thawed, found a backlog: it skipped to the newest state and restarted its time base.
     assert s["safety"]["resyncs"] >= 1 and s["safety"]["refused"].get("skipped", 0) > 0
-    assert s["t_end_s"] > 4.99
+    assert ran_to_the_end(s, 5.0)
 
 
+@pytest.mark.slow
 def test_autopilot_holds_then_commands_neutral_within_timeout_plus_one_step(tmp_path, pair):
     hold = 0.2
     p = pair(["--mode", "realtime"], ["--hold-timeout", str(hold)], duration=4.0)
@@ -207,9 +219,10 @@ def test_autopilot_holds_then_commands_neutral_within_timeout_plus_one_step(tmp_
     assert s["safety"]["neutral_sent"] >= 3  # repeated every 50 ms while the silence lasted
     v = json.loads((tmp_path / "vehicle.json").read_text())
     assert v["failsafes"] == 0 and v["clock_reanchors"] >= 1  # thawed, it went on from now
-    assert s["t_end_s"] > 3.99
+    assert ran_to_the_end(s, 4.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["realtime", "lockstep"])
 def test_vehicle_restart_is_detected_and_the_run_completes(tmp_path, mode, pair):
     p = pair(["--mode", mode], [], duration=3.0)

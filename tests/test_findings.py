@@ -12,6 +12,8 @@ import json
 import math
 from pathlib import Path
 
+import pytest
+
 from tests.procs import one_line_error, run
 
 DATA = Path(__file__).parent / "data" / "study_subset.json"
@@ -26,6 +28,7 @@ def _numbers(x: object, path: str = "") -> dict[str, float]:
     return {path: float(x)}
 
 
+@pytest.mark.slow
 def test_a_seeded_subset_of_the_study_reproduces_its_numbers(tmp_path):
     expected = json.loads(DATA.read_text())
     args = expected["command"].split()[1:]
@@ -46,6 +49,7 @@ def test_a_seeded_subset_of_the_study_reproduces_its_numbers(tmp_path):
     assert compared == 327  # 9 runs of 33 numbers, 4 more (the excitation) for the 6 adaptive ones
 
 
+@pytest.mark.slow
 def test_the_findings_table_comes_from_study_json(tmp_path):
     doc = json.loads(DATA.read_text())
     study = tmp_path / "study.json"

@@ -18,6 +18,7 @@ import subprocess
 import sys
 import time
 
+import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 import link  # noqa: F401  (MAVLINK20 before pymavlink)
@@ -84,6 +85,7 @@ def signed_pair(tmp_path, pair, duration: float, name: str = ""):
                 ["--dt", "0.01", "--signing-key", str(key)], duration=duration, name=name)
 
 
+@pytest.mark.slow
 def test_signed_realtime_run_under_a_heartbeat_flood_completes_without_false_failsafe(tmp_path, pair):
     p = signed_pair(tmp_path, pair, duration=5.0)
     vport = p.vehicle_port()

@@ -17,6 +17,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+import pytest
+
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 
@@ -80,6 +82,7 @@ def _attitude_interval(gcs: GroundStation, n: int = 10) -> float:
     return (stamps[-1] - stamps[0]) / n * 1e-3
 
 
+@pytest.mark.slow
 def test_a_ground_station_on_a_second_link_while_the_autopilot_controls(pair):
     gcs_port = free_port()
     gcs = GroundStation(gcs_port)

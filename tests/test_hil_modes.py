@@ -12,6 +12,7 @@ from tests.procs import LineWatcher, start
 from tests.recordings import rrd_row_counts, tlog_messages
 
 
+@pytest.mark.slow
 def test_realtime_with_attitude_and_local_position_only(tmp_path, pair):
     """A vehicle that sends no ODOMETRY (as ArduPilot): ATTITUDE + LOCAL_POSITION_NED each step.
 
@@ -58,6 +59,7 @@ def check_recordings(run_dir: Path) -> None:
     assert any(m.get_type() == "ODOMETRY" for m in tlog_messages(run_dir / "vehicle.tlog"))
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_both_and_keeps_recordings(tmp_path):
     hil, err = start_hil(tmp_path)
     os.killpg(hil.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole group
@@ -66,6 +68,7 @@ def test_ctrl_c_stops_both_and_keeps_recordings(tmp_path):
     check_recordings(tmp_path)
 
 
+@pytest.mark.slow
 def test_death_of_the_vehicle_stops_the_autopilot(tmp_path):
     hil, err = start_hil(tmp_path)
     sim_pid = max(children(hil.pid))  # started second
@@ -75,6 +78,7 @@ def test_death_of_the_vehicle_stops_the_autopilot(tmp_path):
     check_recordings(tmp_path)
 
 
+@pytest.mark.slow
 def test_adaptive_run_records_estimates_truth_gains_and_lyapunov(tmp_path):
     from tests.procs import run
 

@@ -6,21 +6,10 @@ import numpy as np
 import pytest
 
 from autopilot.study import cosim
-from tests.procs import run
+from tests.conftest import HIL_DT as DT
+from tests.conftest import HIL_DURATION as DURATION
+from tests.conftest import HIL_STEPS as STEPS
 from tests.recordings import rrd_row_counts, tlog_counts, tlog_messages
-
-DURATION, DT = 2.0, 1e-3
-STEPS = round(DURATION / DT)
-
-
-@pytest.fixture(scope="module")
-def hil_run(tmp_path_factory):
-    run_dir = tmp_path_factory.mktemp("hil")
-    proc = run("autopilot.launch.hil", "--duration", str(DURATION),
-               "--transient", "1", "--run-dir", str(run_dir),
-               timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    return run_dir, proc
 
 
 def test_summary_printed_and_written(hil_run):

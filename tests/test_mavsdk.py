@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
+import pytest
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.info import InfoAsync
@@ -218,6 +219,7 @@ def check_trace(trace: Path, s: dict[str, Any]) -> None:
     assert t[last] <= s["t_before_disarm"] + 1.0
 
 
+@pytest.mark.slow
 def test_mavsdk_connects_reads_sets_arms_and_drives_the_rudders(tmp_path: Path) -> None:
     port = free_port()
     trace, summary = tmp_path / "trace.npz", tmp_path / "vehicle.json"

@@ -60,6 +60,7 @@ def test_pairing_compares_each_draw_with_the_baseline_on_the_same_draw():
     assert d["win_rate"] == pytest.approx(2 / 3)
 
 
+@pytest.mark.slow
 def test_without_spread_every_draw_is_the_deterministic_run(tmp_path):
     common = ["--scenarios", "nominal", "--cases", "0", "2", "--duration", "1", "--no-plots", "--jobs", "1"]
     r = run("autopilot.study.command", *common, "--out", str(tmp_path / "one"), timeout=300)

@@ -26,6 +26,7 @@ def outputs_after_failsafe(tlog):
                                   and m._timestamp > fs]
 
 
+@pytest.mark.slow
 def test_realtime_failsafe_puts_rudders_neutral(tmp_path, pair):
     p = started(pair, ["--mode", "realtime", "--failsafe-timeout", str(FAILSAFE_S)], [])
     p.ap.send_signal(signal.SIGTERM)
@@ -54,6 +55,7 @@ def test_realtime_failsafe_puts_rudders_neutral(tmp_path, pair):
     assert p.summary()["steps"] == rrd_row_counts(p.ap_dir / "autopilot.rrd")["e_y"]
 
 
+@pytest.mark.slow
 def test_lockstep_vehicle_exits_with_clear_error_when_autopilot_killed(tmp_path, pair):
     p = started(pair, ["--lockstep-timeout", "1"], [])
     p.ap.send_signal(signal.SIGKILL)
@@ -66,6 +68,7 @@ def test_lockstep_vehicle_exits_with_clear_error_when_autopilot_killed(tmp_path,
         assert tr["t"].size > 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
 def test_autopilot_reports_a_silent_vehicle(tmp_path, sig, pair):
     p = started(pair, ["--lockstep-timeout", "5"], ["--telemetry-timeout", "1"])

@@ -13,6 +13,8 @@ from __future__ import annotations
 import os
 import threading
 
+import pytest
+
 from tests.procs import free_port
 
 RT = ["--mode", "realtime", "--dt", "0.01"]
@@ -27,6 +29,7 @@ def _error(stderr: str) -> str:
     return line
 
 
+@pytest.mark.slow
 def test_dry_run_says_what_the_vehicle_is_and_arms_nothing(pair):
     p = pair([*RT, "--flavor", "px4"], ["--dry-run"], duration=2.0, vehicle_until=["--duration", "20"])
     out, _ = p.ap.communicate(timeout=60)
@@ -45,6 +48,7 @@ def test_dry_run_says_what_the_vehicle_is_and_arms_nothing(pair):
     assert not v["armed"] and v["accepted"]["commands"] == 0 and v["mode"] == "MANUAL"
 
 
+@pytest.mark.slow
 def test_a_vehicle_too_slow_for_the_law_is_not_armed(pair):
     p = pair(["--mode", "realtime", "--dt", "0.5"], [], duration=2.0, vehicle_until=["--duration", "30"])
     assert p.ap.wait(timeout=60) == 3
@@ -57,6 +61,7 @@ def test_a_vehicle_too_slow_for_the_law_is_not_armed(pair):
     assert not v["armed"] and v["accepted"]["commands"] == 0
 
 
+@pytest.mark.slow
 def test_a_vehicle_without_state_telemetry_is_not_armed(pair, tmp_path):
     """Heartbeats only (a pymavlink vehicle in this process): the check names the missing state."""
     os.environ.setdefault("MAVLINK20", "1")

@@ -28,6 +28,7 @@ def _replay(tlog, out, *args: str) -> str:
     return r.stdout
 
 
+@pytest.mark.slow
 def test_a_runs_tlogs_replay_the_live_recordings_series(tmp_path, pair):
     p = pair([], [], duration=3.0)
     p.wait_ok()
@@ -70,6 +71,7 @@ def _ardupilot_tlog(path) -> list[tuple[float, float]]:
     return truth
 
 
+@pytest.mark.slow
 def test_a_tlog_from_another_vehicle_replays_without_summary_or_commands(tmp_path):
     truth = _ardupilot_tlog(tmp_path / "real.tlog")
     said = _replay(tmp_path / "real.tlog", tmp_path / "real.rrd", "--reference", "none")
@@ -82,6 +84,7 @@ def test_a_tlog_from_another_vehicle_replays_without_summary_or_commands(tmp_pat
     assert len(rrd_series(tmp_path / "real.rrd", "e_y")[0]) == 0  # no reference, no error
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("content", "says"), [(b"this is not a tlog at all", "not the start of a MAVLink"),
                                                 (None, "No such file")])
 def test_a_bad_tlog_is_one_line_and_exit_2(tmp_path, content, says):

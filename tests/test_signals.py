@@ -15,25 +15,19 @@ from link import signals as sig
 from link.wire import messages as m
 from plant_sim.firmware.publisher import Trace
 from plant_sim.firmware.vehicle import rudders_from_controls
-from tests.procs import run
+from tests.conftest import HIL_STEPS as STEPS
+from tests.conftest import HIL_TRANSIENT
 from tests.recordings import rrd_row_counts
 
-DURATION, DT = 0.5, 1e-3
-STEPS = round(DURATION / DT)
 # Recording entities that are not signals: the controllers', the link's, the map and the events.
 OTHER_ROOTS = {"p_hat", "p_true", "gamma", "Y", "link", "map", "vehicle", "events"}
 OTHER_NAMES = {"V", "mu", "nu", "saturated", "adapting"}
 OLD_NAMES = {"error", "rudder", "state", "reference", "x_n", "y_e"}
 
 
-@pytest.fixture(scope="module")
-def hil_run(tmp_path_factory):
-    run_dir = tmp_path_factory.mktemp("signals")
-    proc = run("autopilot.launch.hil", "--duration", str(DURATION),
-               "--transient", "0.2", "--run-dir", str(run_dir),
-               timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    return run_dir
+@pytest.fixture
+def run_dir(hil_run):
+    return hil_run[0]
 
 
 def test_the_table_gives_every_name_a_unit_and_a_meaning():
@@ -51,14 +45,14 @@ def test_trace_columns_are_signal_names():
     assert set(TRACE_FIELDS) <= set(sig.SIGNALS) and set(Trace.FIELDS) <= set(sig.SIGNALS)
 
 
-def test_saved_traces_use_the_vocabulary(hil_run):
-    with np.load(hil_run / "autopilot_trace.npz") as ap, np.load(hil_run / "vehicle_trace.npz") as veh:
+def test_saved_traces_use_the_vocabulary(run_dir):
+    with np.load(run_dir / "autopilot_trace.npz") as ap, np.load(run_dir / "vehicle_trace.npz") as veh:
         assert tuple(ap.files) == TRACE_FIELDS and tuple(veh.files) == Trace.FIELDS
         assert ap["t"].size == STEPS and veh["t"].size == STEPS + 1
 
 
-def test_recording_entity_paths_are_signal_names(hil_run):
-    counts = rrd_row_counts(hil_run / "autopilot.rrd")
+def test_recording_entity_paths_are_signal_names(run_dir):
+    counts = rrd_row_counts(run_dir / "autopilot.rrd")
     signals = {e for e in counts if e.split("/")[0] not in OTHER_ROOTS and e not in OTHER_NAMES}
     assert signals <= set(sig.SIGNALS), signals - set(sig.SIGNALS)
     per_step = {"y", "psi", "y_d", "psi_d", "e_y", "e_psi", "alpha_s_cmd", "alpha_b_cmd"}
@@ -69,8 +63,8 @@ def test_recording_entity_paths_are_signal_names(hil_run):
     assert not {e.split("/")[0] for e in counts} & OLD_NAMES
 
 
-def test_summary_keys_are_signal_names(hil_run):
-    s = json.loads((hil_run / "summary.json").read_text())
+def test_summary_keys_are_signal_names(run_dir):
+    s = json.loads((run_dir / "summary.json").read_text())
     for name in ("e_y", "e_psi", "alpha_s_cmd", "alpha_b_cmd"):
         assert set(s[name]) == {"all", "steady"}, name
         for window in ("all", "steady"):
@@ -78,7 +72,7 @@ def test_summary_keys_are_signal_names(hil_run):
         assert s[name]["all"]["peak"] >= s[name]["steady"]["peak"]
     assert s["alpha_s_cmd"]["all"]["peak"] == pytest.approx(86.61, abs=0.01)  # the t = 0 command
     assert s["alpha_s"]["all"]["peak"] > 0 and s["alpha_b"]["all"]["peak"] > 0  # the actual rudders
-    assert s["transient_s"] == 0.2 and s["steps"] == STEPS
+    assert s["transient_s"] == HIL_TRANSIENT and s["steps"] == STEPS
     assert not any(k.startswith(("rms_", "peak_")) for k in s)
 
 

@@ -72,6 +72,7 @@ def test_key_file_readable_by_others_is_refused(tmp_path, mode):
         read_key(path)
 
 
+@pytest.mark.slow
 def test_bad_key_files_refused_with_one_line(tmp_path):
     path = tmp_path / "k"
     write_key(path)
@@ -185,6 +186,7 @@ def _frames(mav, n_targets, n_disarms):
     return out
 
 
+@pytest.mark.slow
 def test_signed_run_refuses_unsigned_forged_and_replayed_commands(tmp_path, pair):
     key = tmp_path / "signing.key"
     write_key(key)
@@ -240,6 +242,7 @@ def test_signed_run_refuses_unsigned_forged_and_replayed_commands(tmp_path, pair
     assert all(x.get_msgbuf()[2] & 1 for x in msgs if x.get_srcComponent() == 1)  # the vehicle signs all
 
 
+@pytest.mark.slow
 def test_hil_signing_flag_signs_both_sides_with_a_fresh_key(tmp_path):
     proc = run("autopilot.launch.hil", "--duration", "0.5", "--signing", "--run-dir", str(tmp_path),
                timeout=120)
@@ -256,6 +259,7 @@ def test_hil_signing_flag_signs_both_sides_with_a_fresh_key(tmp_path):
     assert summary["steps"] == 500 and summary["vehicle"]["refused"]["unsigned"] == 0
 
 
+@pytest.mark.slow
 def test_passphrase_on_both_sides_runs_and_a_wrong_one_is_a_clear_error(tmp_path):
     port = free_port()
     ap = start("autopilot", "--connect", f"udpin:127.0.0.1:{port}", "--run-dir", str(tmp_path / "ok"),

@@ -62,6 +62,7 @@ def key_config(key, **kw) -> SigningConfig:
 
 
 # --- (a), (b), (c): replay into a later run, on the wire ------------------------------------
+@pytest.mark.slow
 def test_frames_of_an_earlier_run_are_replays_in_the_next(tmp_path, pair):
     key = tmp_path / "signing.key"
     write_key(key)
@@ -223,6 +224,7 @@ def test_a_tlog_written_with_signing_on_is_0600(tmp_path):
     assert mode_of(tmp_path / "plain.tlog") == 0o644
 
 
+@pytest.mark.slow
 def test_hil_signing_run_leaves_private_tlogs_and_a_timestamp_file(tmp_path):
     proc = run("autopilot.launch.hil", "--duration", "0.3", "--signing", "--run-dir", str(tmp_path),
                timeout=120)
@@ -245,6 +247,7 @@ def refused_at_once(module: str, prog: str, key: str, *args: str) -> str:
     return one_line_error(proc.stderr, prog)
 
 
+@pytest.mark.slow
 def test_a_fifo_as_key_file_is_refused_at_once(tmp_path):
     fifo = tmp_path / "fifo"
     os.mkfifo(fifo, 0o600)
@@ -252,6 +255,7 @@ def test_a_fifo_as_key_file_is_refused_at_once(tmp_path):
     assert f"signing key {fifo} is a FIFO, not a regular file" in line
 
 
+@pytest.mark.slow
 def test_dev_zero_and_a_huge_key_file_are_refused_without_reading(tmp_path, monkeypatch):
     line = refused_at_once("autopilot", "auv-autopilot", "/dev/zero", "--wait-timeout", "0.1")
     assert "signing key /dev/zero is a character device, not a regular file" in line
@@ -278,6 +282,7 @@ def test_dev_zero_and_a_huge_key_file_are_refused_without_reading(tmp_path, monk
     assert reads and max(reads) <= MAX_KEY_FILE_BYTES + 1  # a good key: read at most the bound
 
 
+@pytest.mark.slow
 def test_a_symlink_to_a_good_key_is_followed_and_checked_on_its_target(tmp_path):
     """Our call: a symlink is fine (ssh follows them too); type, mode and size are checked on
     the target, and the timestamp file is the target's, so two names share one history."""

@@ -127,6 +127,7 @@ def test_autopilot_unwraps_attitude_yaw_so_the_controller_sees_the_continuous_he
 
 # --- (c) the vehicle's STATUSTEXT reaches the terminal as printable text only ---------------
 
+@pytest.mark.slow
 def test_vehicle_statustext_control_characters_are_escaped_on_the_terminal(tmp_path, pair):
     p = pair(["--mode", "realtime", "--dt", "0.01"], ["--dt", "0.01"], duration=2.0)
     p.ap_err.wait_for("run time", timeout=30)
@@ -145,6 +146,7 @@ def test_vehicle_statustext_control_characters_are_escaped_on_the_terminal(tmp_p
 
 # --- (d) every well-formed frame advances its sender's sequence tracking --------------------
 
+@pytest.mark.slow
 def test_frames_not_decoded_still_advance_the_senders_sequence(tmp_path):
     port = free_port()
     with Endpoint(f"udpin:127.0.0.1:{port}", 1, 1) as ep:
@@ -176,6 +178,7 @@ def test_frames_not_decoded_still_advance_the_senders_sequence(tmp_path):
 RERUN_BIN = Path(rerun_cli.__file__).with_name("rerun")
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not RERUN_BIN.exists(), reason="rerun CLI binary not installed")
 def test_kill_9_leaves_complete_rrd_segments_that_rerun_verifies_and_reads(tmp_path, pair):
     p = pair(["--mode", "realtime", "--dt", "0.01"], ["--dt", "0.01"], duration=60.0)

@@ -15,6 +15,7 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from tests.procs import REPO, LineWatcher, program
 from tests.recordings import rrd_row_counts, tlog_messages
@@ -75,6 +76,7 @@ def start_hil(run_dir: Path) -> tuple[subprocess.Popen, LineWatcher]:
     return proc, err
 
 
+@pytest.mark.slow
 def test_sigint_to_the_process_group_leaves_everything(tmp_path):
     hil, err = start_hil(tmp_path)
     try:
@@ -92,6 +94,7 @@ def test_sigint_to_the_process_group_leaves_everything(tmp_path):
           f"({tlog_records(tmp_path / 'vehicle.tlog')[0]} records)")
 
 
+@pytest.mark.slow
 def test_sigterm_to_hil_leaves_everything(tmp_path):
     hil, err = start_hil(tmp_path)
     try:
@@ -114,6 +117,7 @@ def _pair(pair, sim_args: list[str], ap_args: list[str]):
     return p
 
 
+@pytest.mark.slow
 def test_kill_9_of_the_vehicle_and_the_autopilot_outlives_it(tmp_path, pair):
     """kill -9 of the vehicle: its tlog whole; the peer's death: the autopilot's rrd and summary whole."""
     p = _pair(pair, ["--mode", "realtime"], ["--telemetry-timeout", "1"])
@@ -128,6 +132,7 @@ def test_kill_9_of_the_vehicle_and_the_autopilot_outlives_it(tmp_path, pair):
           f"in rrd and summary")
 
 
+@pytest.mark.slow
 def test_kill_9_of_the_autopilot_and_the_vehicle_outlives_it(tmp_path, pair):
     """kill -9 of the autopilot: its tlog whole; the peer's death: the vehicle's records whole."""
     p = _pair(pair, ["--lockstep-timeout", "1"], [])

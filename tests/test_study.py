@@ -42,6 +42,7 @@ def assert_same_metrics(udp: dict, mem: dict) -> None:
     assert udp["saturated_percent"] == mem["saturated_percent"]
 
 
+@pytest.mark.slow
 def test_udp_run_gives_the_same_numbers_as_in_process():
     scenario = SCENARIOS["drift"]
     case = next(c for c in CASES if c.label == "adaptive")
@@ -50,6 +51,7 @@ def test_udp_run_gives_the_same_numbers_as_in_process():
     assert_same_metrics(udp, mem)
 
 
+@pytest.mark.slow
 def test_every_scenario_through_udp_equals_in_process(tmp_path):
     # Each scenario is data both sides read: through auv-hil (two processes, its --scenario) it
     # must give what the co-simulation gives, for the adaptive law (the most state to diverge).
@@ -64,6 +66,7 @@ def test_every_scenario_through_udp_equals_in_process(tmp_path):
         assert_same_metrics(r["metrics"], mem)
 
 
+@pytest.mark.slow
 def test_compare_udp_realistic_two_seconds(tmp_path):
     # The command the structure issue found broken ("unrecognized arguments: --psi0 20").
     proc = run("autopilot.study.command", "--udp", "--scenarios", "realistic", "--duration", "2",
@@ -74,6 +77,7 @@ def test_compare_udp_realistic_two_seconds(tmp_path):
     assert all(r["metrics"]["finite"] and r["metrics"]["alpha_s"]["peak"] <= 0.4 for r in doc["results"])
 
 
+@pytest.mark.slow
 def test_compare_command_writes_table_json_and_plots(tmp_path):
     proc = run("autopilot.study.command", "--duration", "0.5", "--scenarios", "nominal", "realistic",
                "--cases", "0", "2", "--out", str(tmp_path), timeout=300)
@@ -87,6 +91,7 @@ def test_compare_command_writes_table_json_and_plots(tmp_path):
     assert np.isfinite(doc["results"][0]["metrics"]["e_y"]["all"]["rms"])
 
 
+@pytest.mark.slow
 def test_bad_arguments_refused():
     proc = run("autopilot.study.command", "--duration", "0", timeout=60)
     assert proc.returncode == 2

@@ -246,6 +246,7 @@ def test_recording_blueprint_shows_every_estimate_the_controller_logs(tmp_path: 
     assert [plot[0] for plot in parameter_plots(entities)] == list(P_NAMES)
 
 
+@pytest.mark.slow
 @needs_rerun_cli
 def test_rrd_verify_accepts_recording(mixed_run: tuple[Path, dict[str, int]]) -> None:
     result = subprocess.run(
@@ -265,6 +266,7 @@ def live_rows(path: Path, entity: str, expected: int, within_s: float = 10.0) ->
     return values
 
 
+@pytest.mark.slow
 @needs_rerun_cli
 def test_file_and_live_viewer_at_once(tmp_path: Path) -> None:
     """A headless `rerun --save` receiver stands in for the viewer; both copies hold every sample."""

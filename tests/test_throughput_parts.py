@@ -56,6 +56,7 @@ def _sim(*args: str, prefix: tuple[str, ...] = ()) -> subprocess.CompletedProces
     return subprocess.run(cmd, capture_output=True, text=True, timeout=60, check=False)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(os.geteuid() != 0 or shutil.which("setpriv") is None,
                     reason="needs root (CAP_SYS_NICE) and setpriv to drop it")
 def test_rt_priority_is_applied_or_refused_in_one_line():

@@ -25,6 +25,7 @@ RT = ["--mode", "realtime", "--dt", "0.01"]
 AP = ["--dt", "0.01", "--transient", "2"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("order", "boot"), [("autopilot first", 0.0), ("vehicle first", 0.0),
                                              ("vehicle first", 25.0), ("vehicle first", 36000.0)])
 def test_an_already_running_vehicle_is_controlled_for_exactly_duration(pair, order, boot):
@@ -47,6 +48,7 @@ def test_an_already_running_vehicle_is_controlled_for_exactly_duration(pair, ord
     assert s["e_y"]["steady"]["rms"] < 4e-3 and s["e_psi"]["steady"]["rms"] < 6e-3, s
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("period", "states"), [(0.02, 200), (0.1, 40)])
 def test_a_slow_vehicle_is_no_string_of_telemetry_gaps(pair, period, states):
     """The autopilot's --dt left at its 1 ms default: the period is measured (50 Hz, 10 Hz).
@@ -63,6 +65,7 @@ def test_a_slow_vehicle_is_no_string_of_telemetry_gaps(pair, period, states):
         assert s["e_y"]["steady"]["rms"] < 0.02, s
 
 
+@pytest.mark.slow
 def test_commands_go_to_the_vehicle_found(tmp_path, pair):
     """A vehicle with system id 7: every command is addressed to 7/1 and obeyed (lockstep)."""
     p = pair(["--system", "7"], [], duration=1.0)
@@ -80,6 +83,7 @@ def _spoofed_disarm() -> bytes:
     return mavlink2.MAVLink_command_long_message(1, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0).pack(mav)
 
 
+@pytest.mark.slow
 def test_a_vehicle_disarmed_by_another_ends_the_run_with_an_error(tmp_path, pair):
     p = pair(RT, AP, duration=30.0, vehicle_until=["--duration", "60"])  # a vehicle that goes on
     p.ap_err.wait_for("run time 1.000", timeout=30)
@@ -102,6 +106,7 @@ def test_a_vehicle_disarmed_by_another_ends_the_run_with_an_error(tmp_path, pair
     assert s["t_end_s"] - disarmed_at < 1.2, (s["t_end_s"], disarmed_at)
 
 
+@pytest.mark.slow
 def test_rearm_allows_one_re_arm_after_a_disarm_by_another(tmp_path, pair):
     p = pair(RT, [*AP, "--rearm"], duration=3.0, vehicle_until=["--duration", "60"])
     p.ap_err.wait_for("run time 1.000", timeout=30)

@@ -34,6 +34,7 @@ def test_the_objective_is_the_mean_paired_ratio_to_the_fixed_gain():
     assert tuning.objective(results, "fixed") == {"a": pytest.approx(1.0)}
 
 
+@pytest.mark.slow
 def test_the_command_tunes_on_training_draws_and_judges_on_held_out_ones(tmp_path):
     r = run("autopilot.study.command", "--tune-rules", "--draws", "2", "--held-out", "2", "--duration", "0.3",
             "--scenarios", "authority", "--sweep", "gamma=20", "--scheduler", "none", "--out", str(tmp_path),
@@ -52,6 +53,7 @@ def test_the_command_tunes_on_training_draws_and_judges_on_held_out_ones(tmp_pat
     assert doc["vehicle_steps"] == (126 + 1) * 2 * 300 + 5 * 2 * 300
 
 
+@pytest.mark.slow
 def test_tuning_with_a_grid_is_refused_in_one_line():
     r = run("autopilot.study.command", "--tune-rules", "--draws", "2", "--sweep", "gamma=0.2,2")
     assert r.returncode == 2
