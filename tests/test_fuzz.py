@@ -19,6 +19,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink2
@@ -159,7 +160,7 @@ def test_arm_commands_with_odd_parameters_are_denied(p1, p2, command):
     # Any other command: UNSUPPORTED unless the vehicle has a handler for it (the ground-station
     # services of issue 11 answer some, e.g. 410 GET_HOME_POSITION; a rudder command is UNSUPPORTED
     # by a flavor without its path); either way it does not arm (asserted above).
-    if command not in set(v._commands) | set(v.station.commands):
+    if command not in set(v.commands.handlers) | set(v.station.commands):
         assert v.refused["unsupported_command"] == 1
 
 
@@ -262,6 +263,7 @@ def spray(tmp_path, name: str, port: int, datagrams: list[bytes]) -> subprocess.
                             stderr=subprocess.PIPE, text=True, cwd=REPO)
 
 
+@pytest.mark.slow
 def test_lockstep_run_under_fuzz_equals_the_undisturbed_loop(tmp_path, pair):
     duration, n = 3.0, 2500
     p = pair(duration=duration)

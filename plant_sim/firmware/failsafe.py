@@ -10,15 +10,26 @@
   failsafe_gcs_check): warn, disarm, or a mode (FS_GCS_ENABLE 3: ALT_HOLD, 4: SURFACE),
   once per loss.
 
-Refused traffic feeds none of them: the vehicle feeds a guard only with what it accepted.
+Refused traffic feeds none of them: the vehicle feeds a guard only with what it accepted, so
+only the controller's heartbeats and the commands obeyed keep its link alive. A Guard is one
+failsafe; Failsafes are the running vehicle's (the flavor's, and a ground station's if it has
+one), fed, checked, and acted on.
 """
 
 from __future__ import annotations
 
+import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 
+from link.wire import messages as m
 from link.wire.watch import LinkEvent, LinkWatch
-from plant_sim.firmware.flavor import Action, Failsafe, Watch
+from plant_sim.firmware.flavor import Action, Failsafe, Flavor, Watch
+from plant_sim.firmware.gate import Gate
+from plant_sim.firmware.vehicle_state import VehicleState
+
+log = logging.getLogger(__name__)
+Say = Callable[[int, str], None]
 
 
 @dataclass(slots=True)
@@ -69,3 +80,65 @@ class Guard:
             self.tripped = False  # a later loss fires again (ArduSub clears its GCS failsafe likewise)
             return Trip(self.action or Action.WARN, 0.0, regained=True)
         return None
+
+
+class Failsafes:
+    """The flavor's guard and the ground station's; a trip acts on the shared VehicleState
+    (rudders neutral, disarmed, or a mode) and is said in STATUSTEXT."""
+
+    def __init__(self, flavor: Flavor, state: VehicleState, gate: Gate, say: Say, now: float,
+                 timeout: float | None = None, gcs_timeout: float | None = None) -> None:
+        self.flavor, self.state, self.gate, self.say = flavor, state, gate, say
+        fs = flavor.failsafe
+        self.guard = Guard(fs, timeout or fs.timeout, now)
+        self.gcs_guard = None if flavor.gcs_failsafe is None else Guard(
+            flavor.gcs_failsafe, gcs_timeout or flavor.gcs_failsafe.timeout, now)
+        self.latencies: list[float] = []  # wall s from the watched traffic's last word to action
+
+    def feed(self, what: Watch, now: float) -> None:
+        self.guard.feed(what, now)
+        if self.gcs_guard is not None:
+            self.gcs_guard.feed(what, now)
+
+    def on_heartbeat(self, msg: m.Heartbeat, rx: m.Received, now: float) -> None:
+        if self.gate.from_controller(rx):
+            self.feed(Watch.CONTROLLER, now)
+        # a ground station's heartbeat: ArduPilot goes by SYSID_MYGCS, PX4 by MAV_TYPE_GCS
+        if (self.gate.from_gcs(rx) if self.flavor.name != "px4" else msg.type == m.MAV_TYPE_GCS):
+            self.feed(Watch.GCS_HEARTBEAT, now)
+
+    def check(self, now: float) -> None:
+        trip = self.guard.check(now, self.state.armed, active=self._guarded())
+        if trip is not None:
+            self._on_trip(trip, self.guard, now)
+        if self.gcs_guard is not None:
+            trip = self.gcs_guard.check(now, self.state.armed, active=True)
+            if trip is not None:
+                self._on_trip(trip, self.gcs_guard, now)
+
+    def _guarded(self) -> bool:
+        """Whether the main failsafe applies now: PX4's offboard loss only in OFFBOARD."""
+        return self.guard.spec.watch is not Watch.SETPOINTS or self.state.mode == self.flavor.offboard
+
+    def _on_trip(self, trip: Trip, guard: Guard, now: float) -> None:
+        what = {Watch.CONTROLLER: "controller link", Watch.SETPOINTS: "offboard setpoints",
+                Watch.GCS_HEARTBEAT: "GCS heartbeat"}[guard.spec.watch]
+        s = self.state
+        if trip.regained:
+            s.failsafe = False
+            self.say(m.MAV_SEVERITY_NOTICE, f"failsafe cleared: {what} regained")
+            return
+        self.latencies.append(trip.silence)
+        log.info("failsafe after %.4f s without %s (timeout %g s)", trip.silence, what, guard.timeout)
+        if trip.action is Action.NEUTRAL:
+            s.failsafe = True
+            self.say(m.MAV_SEVERITY_CRITICAL, f"failsafe: {what} lost, rudders neutral")
+        elif trip.action is Action.DISARM:
+            s.armed, s.command, s.rc = False, (0.0, 0.0), None
+            self.say(m.MAV_SEVERITY_CRITICAL, f"failsafe: {what} lost, disarmed")
+        elif trip.action is Action.WARN:
+            self.say(m.MAV_SEVERITY_WARNING, f"failsafe: {what} lost")
+        else:
+            mode = self.flavor.hold if trip.action is Action.HOLD_MODE else str(trip.action)
+            s.mode = mode
+            self.say(m.MAV_SEVERITY_CRITICAL, f"failsafe: {what} lost, mode {mode}")

@@ -80,13 +80,14 @@ if _out and _side in ("autopilot", "plant_sim"):
     else:
         from plant_sim.model.plant import Plant
         from plant_sim.firmware.publisher import Publisher
+        from plant_sim.firmware.stepping import Stepper
         from plant_sim.firmware.vehicle import Vehicle
 
         _wrap(Vehicle, "_handle_all", "Vehicle._handle_all (all of a poll's handling)")
         _wrap(Vehicle, "handle", "  Vehicle.handle")
         _wrap(Plant, "step", "Plant.step")
-        _wrap(Vehicle, "_check_plant", "Vehicle._check_plant")
-        _wrap(Vehicle, "_publish", "Vehicle._publish")
+        _wrap(Stepper, "_check_plant", "Stepper._check_plant")
+        _wrap(Stepper, "_publish", "Stepper._publish")
         _wrap(Publisher, "step", "  Publisher.step (ODOMETRY first, then the trace)")
     atexit.register(_dump)
 '''

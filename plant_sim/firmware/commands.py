@@ -1,0 +1,117 @@
+"""The vehicle's commands: COMMAND_LONG (and COMMAND_INT as one) dispatched by number, arming and
+disarming (MAV_CMD_COMPONENT_ARM_DISARM), and the modes (MAV_CMD_DO_SET_MODE, SET_MODE).
+
+The rudder commands among them are the rudder paths' (plant_sim.firmware.rudder_paths), the ground
+station's requests the Station's (plant_sim.firmware.station). Arming and modes are taken from the
+controller or the ground station, as real autopilots allow; every COMMAND_LONG addressed to the
+vehicle is acknowledged: UNSUPPORTED for what it does not do, from anyone; DENIED only for a
+command it knows, refused for its sender or its values.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from link.wire import messages as m
+from link.wire.endpoint import Endpoint
+from plant_sim.firmware.failsafe import Failsafes
+from plant_sim.firmware.flavor import PX4_MAIN_MODE_SHIFT, Flavor, Watch
+from plant_sim.firmware.gate import Gate
+from plant_sim.firmware.publisher import Publisher
+from plant_sim.firmware.rudder_paths import RudderPaths
+from plant_sim.firmware.station import Station
+from plant_sim.firmware.vehicle_state import VehicleState
+
+FORCE_ARM_MAGIC = 21196.0  # MAV_CMD_COMPONENT_ARM_DISARM param2: force (ArduPilot, PX4)
+Handler = Callable[[m.CommandLong, m.Received, float], int]
+
+
+class Commands:
+    def __init__(self, flavor: Flavor, state: VehicleState, gate: Gate, publisher: Publisher,
+                 station: Station, failsafes: Failsafes, rudder_paths: RudderPaths) -> None:
+        self.flavor, self.state, self.gate, self.publisher = flavor, state, gate, publisher
+        self.station, self.failsafes = station, failsafes
+        self.accepted = 0  # from the controller
+        self.handlers: dict[int, Handler] = {
+            m.MAV_CMD_COMPONENT_ARM_DISARM: self._on_arm, m.MAV_CMD_DO_SET_MODE: self._on_do_set_mode,
+            m.MAV_CMD_DO_SET_ACTUATOR: rudder_paths.on_set_actuator,
+            m.MAV_CMD_DO_SET_SERVO: rudder_paths.on_set_servo}
+
+    def on_command(self, cmd: m.CommandLong, rx: m.Received, now: float, via: Endpoint) -> None:
+        """COMMAND_LONG (or COMMAND_INT as one), answered on `via`, the link it came on."""
+        if not self.gate.addressed(rx):
+            return
+        handler = self.handlers.get(cmd.command)
+        if handler is not None:
+            result = handler(cmd, rx, now)
+        elif cmd.command in self.station.commands:
+            result = self.station.commands[cmd.command](cmd, via)
+        else:
+            self.gate.refused["unsupported_command"] += 1
+            result = m.MAV_RESULT_UNSUPPORTED
+        self.publisher.ack(cmd.command, result, rx, via)
+        self.station.after_ack()
+
+    def _may_arm(self, rx: m.Received, now: float) -> bool:
+        """Arming and modes: the controller or the ground station (as real autopilots allow)."""
+        if self.gate.from_controller(rx) or self.gate.from_gcs(rx):
+            return True
+        self.gate.refuse("not_controller", now, rx)
+        return False
+
+    def _on_arm(self, cmd: m.CommandLong, rx: m.Received, now: float) -> int:
+        if not self._may_arm(rx, now):
+            return m.MAV_RESULT_DENIED
+        p1, p2 = cmd.params[0], cmd.params[1]
+        if p1 not in (0.0, 1.0) or not (p2 in (0.0, FORCE_ARM_MAGIC) or math.isnan(p2)):
+            self.gate.refuse("bad_arm_params", now, rx)
+            return m.MAV_RESULT_DENIED
+        s = self.state
+        s.armed = p1 == 1.0
+        s.was_armed |= s.armed
+        if not s.armed:
+            s.command, s.rc = (0.0, 0.0), None
+        if self.gate.from_controller(rx):
+            self.accepted += 1
+            self.failsafes.feed(Watch.CONTROLLER, now)
+        self.publisher.say(m.MAV_SEVERITY_INFO, "armed" if s.armed else "disarmed")
+        return m.MAV_RESULT_ACCEPTED
+
+    def _on_do_set_mode(self, cmd: m.CommandLong, rx: m.Received, now: float) -> int:
+        """DO_SET_MODE: param1 base mode (CUSTOM_MODE_ENABLED), param2 the custom mode; PX4:
+        param2 its main mode and param3 its sub mode (px4_custom_mode)."""
+        base, main, sub = cmd.params[0], cmd.params[1], cmd.params[2]
+        if not all(x == x and 0 <= x < 2**32 for x in (base, main)):
+            self.gate.refuse("bad_command", now, rx)
+            return m.MAV_RESULT_DENIED
+        custom = int(main)
+        if self.flavor.name == "px4":
+            sub = 0 if sub != sub else sub  # MAVSDK sends NaN for an unused param
+            custom = (int(main) << PX4_MAIN_MODE_SHIFT) | (int(sub) << (PX4_MAIN_MODE_SHIFT + 8))
+        return self._set_mode(int(base), custom, rx, now)
+
+    def on_set_mode(self, msg: m.SetMode, rx: m.Received, now: float) -> None:
+        """SET_MODE (deprecated, still sent by ground stations): no COMMAND_ACK (ArduPilot stopped
+        sending one in 2020); the heartbeat tells the result."""
+        if self.gate.addressed(rx, component=False):
+            self._set_mode(msg.base_mode, msg.custom_mode, rx, now)
+
+    def _set_mode(self, base: int, custom: int, rx: m.Received, now: float) -> int:
+        if not self._may_arm(rx, now):
+            return m.MAV_RESULT_DENIED
+        name = self.flavor.mode_name(custom)
+        if not base & m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or name is None:
+            self.gate.refuse("bad_mode", now, rx)
+            return m.MAV_RESULT_DENIED
+        guard = self.failsafes.guard
+        needs_setpoints = guard.spec.watch is Watch.SETPOINTS
+        if name == self.flavor.offboard and needs_setpoints and not guard.fresh(now):
+            # PX4 takes OFFBOARD only while setpoints stream (docs: offboard mode, "proof of life")
+            self.publisher.say(m.MAV_SEVERITY_WARNING, f"{name} refused: no setpoints yet")
+            return m.MAV_RESULT_TEMPORARILY_REJECTED
+        if name != self.state.mode:
+            self.state.mode = name
+            guard.tripped = False
+            self.publisher.say(m.MAV_SEVERITY_INFO, f"mode {name}")
+        return m.MAV_RESULT_ACCEPTED
