@@ -89,7 +89,7 @@ def finish(settings: Settings, run_dir: Path, loop: ControlLoop, wall: float) ->
     summary = tracking_summary(trace, settings.run.transient)
     summary.update(controller=repr(loop.core.controller), wall_s=wall,
                    steps_per_s=summary["steps"] / wall if wall > 0 else 0.0,
-                   link=link_summary(loop, wall), recording_counts=loop.tel.counts(),
+                   link=link_summary(loop, wall), recording_counts=loop.recorder.tel.counts(),
                    time=loop.time_bases(),
                    final_terms=loop.core.controller.terms(), safety=loop.safety(),
                    units={"length_m": settings.scale.length, "time_s": settings.scale.time})

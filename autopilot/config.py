@@ -221,17 +221,17 @@ class Settings:
         """Reference, controller, estimator; commands saturate at the wire's full scale."""
         s, limit = self.control, self.rudders.full_scale
         estimator = AccelerationEstimator(s.accel_tau) if s.needs_accelerations else None
-        return AutopilotCore(build_controller(s, rudder_limit=limit), REFERENCES[self.run.reference],
-                             self.run.dt, estimator, rudder_limit=limit)
+        return AutopilotCore(build_controller(s, full_scale=limit), REFERENCES[self.run.reference],
+                             self.run.dt, estimator, full_scale=limit)
 
 
-def build_controller(s: ControllerSettings, rudder_limit: float | None = None) -> Controller:
-    """The controller named by s; rudder_limit (rad) is where the wire saturates the command."""
+def build_controller(s: ControllerSettings, full_scale: float | None = None) -> Controller:
+    """The controller named by s; full_scale (rad) is where the wire saturates the command."""
     l1, l2 = s.gains
     if s.controller is ControllerKind.FEEDBACK_LINEARIZATION:
         return FeedbackLinearization(s.nominal(), lambda1=l1, lambda2=l2)
     kwargs: dict[str, Any] = dict(lambda1=l1, lambda2=l2, phi=s.phi, gamma=s.gamma,
-                                  form=FILTER_FORMS[s.filter_form], rudder_limit=rudder_limit,
+                                  form=FILTER_FORMS[s.filter_form], full_scale=full_scale,
                                   freeze_when_saturated=s.freeze_when_saturated,
                                   hold_without_acceleration=True)  # the first sample has no derivative
     if s.box_factor != 3.0:  # else the law's own default box (ParameterBox.around, factor 3)

@@ -31,13 +31,22 @@ def _away_array(x: Any, floor: float) -> Any:
     return np.where(np.abs(x) < floor, np.copysign(floor, x), x)
 
 
+def _unset_or_float(x: float, fresh: float, updated: float) -> float:
+    return fresh if math.isnan(x) else updated
+
+
+def _unset_or_array(x: Any, fresh: Any, updated: Any) -> Any:
+    return np.where(np.isnan(x), fresh, updated)
+
+
 @dataclass(frozen=True, slots=True)
 class Arith:
     cos: Callable[[Any], Any]
     sin: Callable[[Any], Any]
     clip: Callable[[Any, Any, Any], Any]  # clip(x, lo, hi); lo, hi may be +/-inf
     away: Callable[[Any, float], Any]  # away(x, floor): x, or +/-floor where |x| < floor
+    unset_or: Callable[[Any, Any, Any], Any]  # unset_or(x, fresh, updated): fresh where x is NaN
 
 
-FLOATS = Arith(math.cos, math.sin, _clip_float, _away_float)
-ARRAYS = Arith(np.cos, np.sin, _clip_array, _away_array)
+FLOATS = Arith(math.cos, math.sin, _clip_float, _away_float, _unset_or_float)
+ARRAYS = Arith(np.cos, np.sin, _clip_array, _away_array, _unset_or_array)

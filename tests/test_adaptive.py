@@ -356,7 +356,7 @@ def test_semi_implicit_update_tolerates_long_control_periods() -> None:
 def test_adaptation_freezes_while_the_rudders_saturate() -> None:
     # The paper's task needs ~100 rad of rudder: with a 0.4 rad limit the law saturates
     # almost always, and every saturated period must leave p_hat unchanged.
-    ctrl = AdaptiveComputedTorque(PAPER, rudder_limit=0.4)
+    ctrl = AdaptiveComputedTorque(PAPER, full_scale=0.4)
     run = simulate(ctrl, T=2.0, dt=1e-3)
     assert np.abs(run.alpha).max() <= 0.4
     sat = run.saturated[:-1] > 0
@@ -364,7 +364,7 @@ def test_adaptation_freezes_while_the_rudders_saturate() -> None:
     steps = np.abs(np.diff(run.p_hat, axis=0)).max(axis=1)
     assert steps[sat].max() == 0.0
     # Without the remedy the saturation error winds the estimates up against the box.
-    windup = AdaptiveComputedTorque(PAPER, rudder_limit=0.4, freeze_when_saturated=False)
+    windup = AdaptiveComputedTorque(PAPER, full_scale=0.4, freeze_when_saturated=False)
     run_w = simulate(windup, T=2.0, dt=1e-3)
     drift = np.abs(run.p_hat[-1] - np.array(P_TRUE)).max()
     assert np.abs(run_w.p_hat[-1] - np.array(P_TRUE)).max() > 10 * drift
@@ -375,7 +375,7 @@ def test_adaptation_runs_between_saturations_on_a_flyable_task() -> None:
     # lambda 10, 15 (a heading held apart from the path would need more than 0.4 rad). A 1 cm
     # initial offset saturates the rudders for the first 0.6 s, then they recover authority.
     ref0 = SLOW_SWAY(0.0)
-    ctrl = AdaptiveComputedTorque(PAPER, rudder_limit=0.4)
+    ctrl = AdaptiveComputedTorque(PAPER, full_scale=0.4)
     run = simulate(ctrl, T=4.0, dt=1e-3, start=(0.0, 0.01, 0.0, ref0.ydot_d, ref0.psidot_d), ref=SLOW_SWAY)
     sat = run.saturated[:-1] > 0
     moved = np.abs(np.diff(run.p_hat, axis=0)).max(axis=1) > 0

@@ -20,7 +20,8 @@ REPO = Path(__file__).resolve().parent.parent
 # here on purpose, so reaching into the simulator's internals (dynamics, integrator) shows up.
 LAUNCHERS: dict[str, set[str]] = {
     "autopilot/launch/hil.py": {"plant_sim.config", "plant_sim.firmware.vehicle"},  # options, Mode
-    "autopilot/study/command.py": {"plant_sim.config"},  # the plant's options, the rudder limit
+    "autopilot/study/cases.py": {"plant_sim.config"},  # the plant's options a study takes
+    "autopilot/study/scoring.py": {"plant_sim.config"},  # the rudder limit it counts saturation by
     "autopilot/study/cosim.py": {"plant_sim.config", "plant_sim.model.plant", "plant_sim.firmware.vehicle"},
     "autopilot/study/batched.py": {"plant_sim.model.plant_batch", "plant_sim.config"},  # the batched study
 }

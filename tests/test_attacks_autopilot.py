@@ -241,7 +241,7 @@ def test_restart_evidence_on_the_simulated_clock():
     veh.stream(1.0, 2.5, 0.5)
     loop = control_loop(clock, veh.link, duration=2.0)
     loop.run()
-    assert loop.restarts == 1 and loop.rearms == 0
+    assert loop.interruptions.restarts == 1 and loop.interruptions.rearms == 0
     assert veh.arms == [0.0, 1.0 + 4 * DT]  # at the 5th state of the new time base
     assert loop.refused["stale/backstep"] == 5 + 4  # the spoofed burst, and the new base's first 4
 
@@ -251,4 +251,5 @@ def test_restart_evidence_on_the_simulated_clock():
     spoof(veh, 0.5002, 3.0)
     loop = control_loop(clock, veh.link, duration=1.5)
     loop.run()
-    assert loop.restarts == 0 and loop.refused["stale/backstep"] == 5 and loop.core.steps == 1500
+    assert loop.interruptions.restarts == 0 and loop.refused["stale/backstep"] == 5
+    assert loop.core.steps == 1500

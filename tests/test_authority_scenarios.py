@@ -14,8 +14,7 @@ import numpy as np
 import pytest
 
 from autopilot.guidance.reference import INSIDE_REFERENCE
-from autopilot.study import command as study
-from autopilot.study import cosim
+from autopilot.study import cases, cosim
 from autopilot.study.authority import demand
 from link.description.coefficients import PAPER
 from link.description.rudders import RUDDER_PRESETS
@@ -34,7 +33,7 @@ def test_the_demand_is_the_stated_fraction_of_the_rudders(vc_e, angle, rate):
 
 
 def test_feedback_linearization_commands_the_demand_on_the_plant():
-    tables = study.case_tables(SCENARIOS["authority"], study.CASES[0], 1e-3)
+    tables = cases.case_tables(SCENARIOS["authority"], cases.CASES[0], 1e-3)
     rec = cosim.run(tables, 2 * PERIOD)[0]
     t = np.array(rec.t)
     steady = t >= PERIOD

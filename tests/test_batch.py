@@ -25,8 +25,7 @@ from autopilot.controllers.adaptive import AdaptiveComputedTorque
 from autopilot.controllers.feedback_linearization import FeedbackLinearization
 from autopilot.guidance.reference import PAPER_REFERENCE
 from autopilot.runtime.actuation import Actuation
-from autopilot.study import command as study
-from autopilot.study import montecarlo
+from autopilot.study import cases, cosim, montecarlo, runners, scoring
 from autopilot.study.batched import BatchRun
 from link.description.coefficients import PAPER
 from link.description.scenarios import SCENARIOS
@@ -99,19 +98,19 @@ def _compare(ref: Any, got: Any, path: str, worst: list[float]) -> None:
 def test_a_batch_is_the_scalar_co_simulation_on_the_same_draws(scenario):
     s, dt = SCENARIOS[scenario], 1e-3
     draws = montecarlo.draws(2, seed=11)
-    batched = study.batch_task(s, list(study.CASES), draws, DURATION, dt)
-    tables = [study.case_tables(s, case, dt, v) for c in study.CASES for d in draws
-              for case, v in [study.on_draw(c, d, None)]]
-    series = BatchRun(tables, study.SCORING).run(DURATION, keep=True)
+    batched = runners.batch_task(s, list(cases.CASES), draws, DURATION, dt)
+    tables = [cases.case_tables(s, case, dt, v) for c in cases.CASES for d in draws
+              for case, v in [cases.on_draw(c, d, None)]]
+    series = BatchRun(tables, scoring.SCORING).run(DURATION, keep=True)
     worst: list[float] = []
-    for got, kept, c, d in zip(batched, series, [c for c in study.CASES for _ in draws],
-                               [d for _ in study.CASES for d in draws], strict=True):
-        case, vehicle = study.on_draw(c, d, None)
-        ref = study.evaluate(s, case, DURATION, dt, vehicle)
+    for got, kept, c, d in zip(batched, series, [c for c in cases.CASES for _ in draws],
+                               [d for _ in cases.CASES for d in draws], strict=True):
+        case, vehicle = cases.on_draw(c, d, None)
+        ref = runners.evaluate(s, case, DURATION, dt, vehicle)
         assert (got["scenario"], got["case"], got["draw"]) == (scenario, c.label, d.index)
         ref.pop("series")
         _compare({k: v for k, v in ref.items() if k not in ("scenario", "case")}, got, c.label, worst)
-        rec = study.cosim.run(study.case_tables(s, case, dt, vehicle), DURATION)[0]
+        rec = cosim.run(cases.case_tables(s, case, dt, vehicle), DURATION)[0]
         for name in ("e_y", "e_psi", "alpha_s_cmd", "alpha_b_cmd", "alpha_s", "alpha_b"):
             np.testing.assert_allclose(kept["series"][name], getattr(rec, name), rtol=0, atol=TOL)
     assert len(worst) >= 33 * len(batched)  # every figure was compared (33 numbers of a FL run)
@@ -136,7 +135,7 @@ def _study(tmp_path, name: str, *flags: str) -> dict[str, Any]:
     assert r.returncode == 0, r.stderr
     assert "100.0 %" in r.stderr  # the progress bar reached its end
     doc = json.loads((out / "study.json").read_text())
-    assert doc["engine"] == "batched" and doc["vehicle_steps"] == 2 * len(study.CASES) * 3 * 500
+    assert doc["engine"] == "batched" and doc["vehicle_steps"] == 2 * len(cases.CASES) * 3 * 500
     return {k: v for k, v in doc.items() if k != "wall_s"}
 
 
@@ -150,7 +149,7 @@ def test_dask_gives_the_serial_results(tmp_path):
     with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None) as cluster:
         remote = _study(tmp_path, "remote", "--scheduler", cluster.scheduler_address)
     assert remote == serial
-    assert len(serial["results"]) == 2 * len(study.CASES) * 3
+    assert len(serial["results"]) == 2 * len(cases.CASES) * 3
     assert all(r["metrics"]["finite"] for r in serial["results"])
 
 

@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import pytest
 
+from autopilot.study import cases as study_cases
 from autopilot.study import claims, montecarlo
-from autopilot.study import command as study
 from tests.procs import one_line_error, run
 
 
 def test_each_law_is_paired_with_its_counterpart():
-    got = claims.pairs(study.CASES)
+    got = claims.pairs(study_cases.CASES)
     assert got["2"] == [("adaptive", "FL l=10/15"), ("adaptive l=5", "FL l=5")]
     assert got["3"] == [("fuzzy (paper rules)", "adaptive"), ("fuzzy (magnitude)", "adaptive"),
                         ("fuzzy (paper rules) l=5", "adaptive l=5"),
@@ -25,7 +25,7 @@ def test_each_law_is_paired_with_its_counterpart():
 
 def test_a_sweep_pairs_each_variant_with_its_own():
     grid = claims.parse_sweep(["gamma=0.2,20"])
-    cases = claims.swept([study.CASES[i] for i in (1, 2, 3)], grid, study.Case)
+    cases = claims.swept([study_cases.CASES[i] for i in (1, 2, 3)], grid, study_cases.Case)
     assert [c.label for c in cases] == ["FL l=10/15", "adaptive gamma=0.2", "adaptive gamma=20",
                                         "fuzzy (paper rules) gamma=0.2", "fuzzy (paper rules) gamma=20"]
     got = claims.pairs(cases)

@@ -18,6 +18,7 @@ import pytest
 from autopilot import cli as autopilot_cli
 from autopilot import config as autopilot_config
 from autopilot.launch import hil
+from autopilot.study import cases, runners
 from autopilot.study import command as study
 from link.config.options import DEG, Leaf, OptionError, Options, Section, build, merge, opt, read_table
 from link.description.rudders import RUDDER_PRESETS
@@ -129,11 +130,11 @@ def test_every_flag_of_auv_sim_is_an_option_of_auv_hil_or_set_by_it():
 def test_a_study_takes_the_vehicle_options_over_every_scenario():
     # --drag over the nominal scenario is the drag scenario, to the last bit.
     args = study.parser().parse_args(["--drag"])
-    vehicle = study.VEHICLE.tables(args)
-    case = study.CASES[0]
-    over = study.evaluate(SCENARIOS["nominal"], case, 0.3, 1e-3, vehicle)["metrics"]
-    drag = study.evaluate(SCENARIOS["drag"], case, 0.3, 1e-3)["metrics"]
-    plain = study.evaluate(SCENARIOS["nominal"], case, 0.3, 1e-3)["metrics"]
+    vehicle = cases.VEHICLE.tables(args)
+    case = cases.CASES[0]
+    over = runners.evaluate(SCENARIOS["nominal"], case, 0.3, 1e-3, vehicle)["metrics"]
+    drag = runners.evaluate(SCENARIOS["drag"], case, 0.3, 1e-3)["metrics"]
+    plain = runners.evaluate(SCENARIOS["nominal"], case, 0.3, 1e-3)["metrics"]
     assert over == drag and over != plain
 
 
@@ -216,4 +217,4 @@ def test_both_sides_read_one_rudder_preset():
     vehicle = sim_cli.settings_from(sim_cli.parser().parse_args(args))
     autopilot = autopilot_cli.settings_from(autopilot_cli.parser().parse_args(args))
     assert vehicle.plant.rudders == autopilot.rudders
-    assert autopilot.actuation().full_scale == 0.4 == autopilot.core().rudder_limit
+    assert autopilot.actuation().full_scale == 0.4 == autopilot.core().full_scale

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from autopilot.controllers.adaptive import b_inv_det, nominal_parameters
-from autopilot.study.command import CASES, evaluate, evaluate_udp
+from autopilot.study.cases import CASES
+from autopilot.study.runners import evaluate, evaluate_udp
 from link.description.coefficients import PAPER
 from link.description.scenarios import SCENARIOS
 from tests.procs import one_line_error, run

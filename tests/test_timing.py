@@ -304,7 +304,7 @@ def test_autopilot_measures_a_slow_vehicle_period_without_resyncs(period, steps)
     veh.stream(period, 5.0 + 3 * period, period, period)
     loop = control_loop(clock, veh.link, duration=5.0)  # nominal period DT = 1e-3
     loop.run()
-    assert loop.resyncs == 0
+    assert loop.interruptions.resyncs == 0
     # 20000 us * 1e-6 is 0.02 exactly; 100000 us * 1e-6 is 0.09999999999999999 (one ulp below 0.1).
     assert loop.timebase.period == pytest.approx(period, abs=EPS)
     assert loop.core.steps == steps  # run time 0 .. 5 - period
@@ -317,7 +317,7 @@ def test_autopilot_resyncs_once_after_a_half_second_gap():
     veh.stream(1.5, 5.5, 1.5, 0.02)  # an interval of 0.52 s > GAP_PERIODS * 0.02
     loop = control_loop(clock, veh.link, duration=5.0)
     loop.run()
-    assert loop.resyncs == 1
+    assert loop.interruptions.resyncs == 1
     assert loop.timebase.period == 0.02
 
 
@@ -330,7 +330,7 @@ def test_autopilot_detects_a_vehicle_restart_rearms_and_keeps_run_time():
     loop = control_loop(clock, veh.link, duration=2.0)
     loop.run()
 
-    assert loop.restarts == 1 and loop.rearms == 0
+    assert loop.interruptions.restarts == 1 and loop.interruptions.rearms == 0
     # Armed at the start, and again once the restart is evident: RESTART_STATES states of the
     # new time base in a row (one spoofed frame cannot restart the autopilot).
     taken = 1.0 + (RESTART_STATES - 1) * DT
@@ -379,7 +379,7 @@ def test_autopilot_rearms_once_then_ends_on_a_second_disarm():
     loop = control_loop(clock, veh.link, duration=5.5, rearm=True)
     with pytest.raises(ControlLostError, match="disarmed"):
         loop.run()
-    assert loop.rearms == 1
+    assert loop.interruptions.rearms == 1
     assert len(veh.arms) == 2 and veh.arms[1] == pytest.approx(2.0 + DISARM_SETTLE_S, abs=DT + EPS)
     assert [c.params[0] for _, c in veh.link.sent_of(m.CommandLong)] == [1.0, 1.0]
     second = min(t for t, armed in veh.beats if not armed and t > 3.0005)  # 4.0
@@ -393,7 +393,7 @@ def test_autopilot_ignores_a_disarmed_heartbeat_that_predates_its_arm():
     loop = control_loop(clock, veh.link, duration=2.0)
     loop.run()  # no ControlLostError
     assert (5e-4, False) in veh.beats  # it did arrive, 0.5 ms after the ACK: within HEARTBEAT_GRACE_S
-    assert loop.rearms == 0 and veh.arms == [0.0]
+    assert loop.interruptions.rearms == 0 and veh.arms == [0.0]
     assert loop.core.steps == 2000
 
 

@@ -71,10 +71,10 @@ class AutopilotCore:
     """Reference + controller + per-step trace of what was measured and commanded."""
 
     def __init__(self, controller: Controller, reference: Reference, dt: float,
-                 estimator: AccelerationEstimator | None = None, rudder_limit: float | None = None) -> None:
+                 estimator: AccelerationEstimator | None = None, full_scale: float | None = None) -> None:
         self.controller, self.reference, self.dt_nominal = controller, reference, dt
         self.estimator = estimator  # ydd, psidd for the adaptive laws' regressor
-        self.rudder_limit = rudder_limit  # rad; commands beyond are scaled down (base.saturate)
+        self.full_scale = full_scale  # rad; commands beyond are scaled down (base.saturate)
         self.saturated = False
         # Flat float64 rows of TRACE_FIELDS: 72 B a step, where a list of tuples took 434 B
         # (tests/benchmarks/soak.py measured the growth over an hour of model time).
@@ -108,7 +108,7 @@ class AutopilotCore:
         if self.estimator is not None:
             meas = self.estimator(meas, dt)
         alpha_s, alpha_b = self.controller.update(meas, ref, dt)
-        alpha_s, alpha_b, self.saturated = saturate(alpha_s, alpha_b, self.rudder_limit)
+        alpha_s, alpha_b, self.saturated = saturate(alpha_s, alpha_b, self.full_scale)
         y, y_d, psi_d = meas.y, ref.y_d, ref.psi_d
         self.last = row = TraceRow(t, y, psi, y_d, psi_d, y - y_d, psi - psi_d, alpha_s, alpha_b)
         self._rows.extend(row)

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from autopilot.control.core import AutopilotCore
+from autopilot.control.estimation import smoothed
 from autopilot.controllers.adaptive import AdaptiveComputedTorque
 from autopilot.controllers.batch_laws import (
     AdaptiveBatch,
@@ -22,6 +23,7 @@ from autopilot.controllers.batch_laws import (
     saturate,
 )
 from autopilot.controllers.feedback_linearization import FeedbackLinearization
+from link.arith import ARRAYS
 
 
 def unwrap_yaw(psi: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
@@ -52,7 +54,7 @@ class DerivativeBatch:
             return self.value
         d = (s - self._prev) / dt
         self._prev = s
-        self.value = np.where(np.isnan(self.value), d, self.value + dt / (self.tau + dt) * (d - self.value))
+        self.value = smoothed(self.value, d, dt, self.tau, ARRAYS)
         return self.value
 
 
@@ -71,7 +73,7 @@ class CoreBatch:
         if any(c.reference != first.reference or c.dt_nominal != first.dt_nominal for c in cores):
             raise ValueError("the cores of a batch need one reference and one nominal period")
         self.reference, self.dt_first = first.reference, first.dt_nominal
-        self.limit = np.array([math.inf if c.rudder_limit is None else c.rudder_limit for c in cores])
+        self.limit = np.array([math.inf if c.full_scale is None else c.full_scale for c in cores])
         estimators = [c.estimator for c in cores]
         if any((e is None) != (estimators[0] is None) for e in estimators):
             raise ValueError("the cores of a batch need accelerations all or none")

@@ -13,8 +13,16 @@ a backward difference through a first-order low-pass (backward Euler) of time co
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from autopilot.controllers.base import GainError, Measurement
+from link.arith import FLOATS, Arith
+
+
+def smoothed(a: Any, d: Any, dt: float, tau: Any, ops: Arith = FLOATS) -> Any:
+    """a + dt / (tau + dt) (d - a): the low-pass step; the first derivative (a NaN) as it is.
+    Floats, or arrays of vehicles with ops ARRAYS."""
+    return ops.unset_or(a, d, a + dt / (tau + dt) * (d - a))
 
 
 class FilteredDerivative:
@@ -34,7 +42,7 @@ class FilteredDerivative:
             return self.value
         d = (s - self._prev) / dt
         self._prev = s
-        self.value = d if math.isnan(self.value) else self.value + dt / (self.tau + dt) * (d - self.value)
+        self.value = smoothed(self.value, d, dt, self.tau)
         return self.value
 
 

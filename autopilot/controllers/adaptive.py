@@ -309,7 +309,8 @@ class AdaptiveComputedTorque:
 
     Arguments: lambda1, lambda2 (1/s), phi (s, per channel or one for both), gamma (diag Gamma,
     one or eight values), u (m/s, cruise speed), p_hat0 (default: nominal p), det_margin (fraction
-    of the nominal |p1 p8 - p4 p5|), rudder_limit (rad, None = unbounded).
+    of the nominal |p1 p8 - p4 p5|), full_scale (rad, the wire's: larger commands are scaled
+    down to it; None = unbounded).
     """
 
     name = "adaptive"
@@ -323,7 +324,7 @@ class AdaptiveComputedTorque:
                  gamma: float | Sequence[float] = PAPER_GAMMA,
                  form: FilterForm = FilterForm.E_PLUS_PHI_EDOT, u: float = 1.0,
                  p_hat0: Sequence[float] | None = None, box: ParameterBox | None = None,
-                 det_margin: float = 0.05, rudder_limit: float | None = None,
+                 det_margin: float = 0.05, full_scale: float | None = None,
                  freeze_when_saturated: bool = True, scheme: UpdateScheme = UpdateScheme.SEMI_IMPLICIT,
                  hold_without_acceleration: bool = False) -> None:
         phi1, phi2 = _per_channel("phi", phi, 2)
@@ -335,9 +336,9 @@ class AdaptiveComputedTorque:
         self.p_hat0 = self.p_nominal if p_hat0 is None else tuple(float(x) for x in p_hat0)
         self.box = ParameterBox.around(self.p_nominal) if box is None else box
         self._check_box(det_margin)
-        if rudder_limit is not None:
-            check_positive("rudder_limit", rudder_limit)
-        self.rudder_limit = rudder_limit  # rad, None = unbounded
+        if full_scale is not None:
+            check_positive("full_scale", full_scale)
+        self.full_scale = full_scale  # rad, None = unbounded
         self.freeze_when_saturated = freeze_when_saturated
         self.hold_without_acceleration = hold_without_acceleration
         self.y_filter = tuple(filter_coefficients(ph, form) for ph in (phi1, phi2))  # (c0, c1) per channel
@@ -368,7 +369,7 @@ class AdaptiveComputedTorque:
     def __repr__(self) -> str:
         d = self.design
         return (f"{type(self).__name__}(lambda1={d.lambda1}, lambda2={d.lambda2}, phi=({d.phi1}, {d.phi2}), "
-                f"form={d.form.value!r}, gamma={self.gamma}, u={self.u}, rudder_limit={self.rudder_limit}, "
+                f"form={d.form.value!r}, gamma={self.gamma}, u={self.u}, full_scale={self.full_scale}, "
                 f"scheme={self.scheme.value!r})")
 
     def gains(self, e_y: float, e_psi: float) -> tuple[float, ...]:
@@ -391,7 +392,7 @@ class AdaptiveComputedTorque:
         c = math.copysign(COS_PSI_MIN, c) if abs(c) < COS_PSI_MIN else c
         vrs = v * r * math.sin(psi)
         alpha_s, alpha_b = rudders(self.p_hat, (mu + vrs) / c, v, r, nu)  # (29)-(30)
-        alpha_s, alpha_b, self._saturated = saturate(alpha_s, alpha_b, self.rudder_limit)
+        alpha_s, alpha_b, self._saturated = saturate(alpha_s, alpha_b, self.full_scale)
         (c0y, c1y), (c0p, c1p) = self.y_filter
         self._y1 = c0y * e_y + c1y * e_ydot  # eq (35)
         self._y2 = c0p * e_psi + c1p * e_psidot

@@ -148,7 +148,7 @@ class AdaptiveBatch:
         self.gamma = np.array([law.gamma for law in laws]).T
         (self.c0y, self.c1y), (self.c0p, self.c1p) = (  # Y = c0 e + c1 e'
             tuple(_col([law.y_filter[ch][k] for law in laws]) for k in (0, 1)) for ch in (0, 1))
-        self.limit = _col([np.inf if law.rudder_limit is None else law.rudder_limit for law in laws])
+        self.limit = _col([np.inf if law.full_scale is None else law.full_scale for law in laws])
         self.freeze = np.array([law.freeze_when_saturated for law in laws])
         self._fuzzy = self._fuzzy(laws)
         self.regressor = np.zeros((8, len(laws)))  # W of the last update, where `regressing`

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import logging
 import math
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from autopilot.control.core import AutopilotCore, to_model
@@ -55,6 +56,16 @@ def printable(text: str) -> str:
 VEHICLE_COUNTERS = ("errors_comm", "signing", "authority", "values", "failsafes")  # its SYS_STATUS
 
 
+@dataclass(slots=True)
+class Interruptions:
+    """What broke the run's flow: time bases re-synchronised, vehicle restarts, re-arms."""
+
+    resyncs: int = 0
+    restarts: int = 0
+    rearms: int = 0
+    rearm_reason: str | None = None  # set: arm again at the loop's next turn, for this reason
+
+
 class ControlLoop:
     def __init__(self, cfg: LoopConfig, core: AutopilotCore, actuation: Actuation, endpoint: Endpoint,
                  telemetry: Telemetry, clock: Clock = WALL, scale: Scale = NONDIMENSIONAL) -> None:
@@ -67,14 +78,10 @@ class ControlLoop:
         self.timebase = TimeBase(core.dt_nominal * self.T)  # on the vehicle's stamps
         self.supervisor = Supervisor(cfg.hold_timeout, cfg.telemetry_timeout, clock.now())
         self.recorder = Recorder(telemetry, cfg.map_every, cfg.progress)
-        self.tel = telemetry
         self._last_command: tuple[m.Message, ...] | None = None  # the last step's, per the profile
         self._deferred: tuple[Poll, float] | None = None  # a state received while arming
         self.t = 0.0  # run time of the last state controlled on
-        self.resyncs = 0
-        self.restarts = 0
-        self.rearms = 0
-        self._rearm_reason: str | None = None
+        self.interruptions = Interruptions()
         self.vehicle_counts: dict[str, int] = {}
 
     @property
@@ -192,7 +199,7 @@ class ControlLoop:
 
     def _on_restart(self, poll: Poll) -> None:
         assert poll.newest is not None and poll.restart_from_us is not None
-        self.restarts += 1
+        self.interruptions.restarts += 1
         text = (f"vehicle restarted: its time went from {poll.restart_from_us * 1e-6:.3f} s back to "
                 f"{poll.newest.stamp_us * 1e-6:.3f} s")
         log.warning(text)
@@ -203,7 +210,7 @@ class ControlLoop:
         self._last_command = None
         self.core.resync(self.timebase.period / self.T)
         self.supervisor.disarmed_at = None  # a rebooted vehicle is disarmed: the restart explains it
-        self._rearm_reason = "the restarted vehicle"
+        self.interruptions.rearm_reason = "the restarted vehicle"
 
     def _on_outputs(self, msg: m.ActuatorOutputs) -> None:
         if self.timebase.started and len(msg.outputs) > m.RUDDER_BOW and \
@@ -221,7 +228,7 @@ class ControlLoop:
 
     def _on_state(self, state: State, arrived: float) -> None:
         if self.timebase.take(state.stamp_us):
-            self.resyncs += 1
+            self.interruptions.resyncs += 1
             self.core.resync(self.timebase.period / self.T)  # back after a gap: no law integrates across it
             log.info("telemetry gap of %.3f s of vehicle time; time base re-synchronised",
                      (state.stamp_us - self.intake.last_us) * 1e-6)
@@ -281,14 +288,14 @@ class ControlLoop:
         text = f"the vehicle was disarmed at run time {self.t:.3f} s, not by this autopilot"
         log.warning(text)
         self.recorder.event(self.t, text, "WARN")
-        if not self.cfg.rearm or self.rearms:
+        if not self.cfg.rearm or self.interruptions.rearms:
             raise ControlLostError(f"{text}; ending the run"
                                    + ("" if self.cfg.rearm else " (--rearm allows one re-arm)"))
-        self.rearms += 1
-        self._rearm_reason = "the vehicle disarmed by another"
+        self.interruptions.rearms += 1
+        self.interruptions.rearm_reason = "the vehicle disarmed by another"
 
     def _rearm(self) -> None:
-        reason, self._rearm_reason = self._rearm_reason, None
+        reason, self.interruptions.rearm_reason = self.interruptions.rearm_reason, None
         if not self.set_armed(True):
             raise ControlLostError(f"{reason} did not accept the arm command")
         self.engage()  # a rebooted vehicle is back in its boot mode
@@ -312,7 +319,7 @@ class ControlLoop:
             now = self.clock.now()
             self._check_silence(now)
             self._check_disarm(now)
-            if self._rearm_reason is not None:
+            if self.interruptions.rearm_reason is not None:
                 self._rearm()
             self.session.send_heartbeat(now)
         self.set_armed(False)
@@ -335,6 +342,6 @@ class ControlLoop:
         return {"refused": dict(sorted(self.refused.items())), "holds": len(sup.hold_latencies),
                 "neutral_sent": sup.neutral_sent,
                 "hold_latency_s": [round(x, 6) for x in sup.hold_latencies],
-                "hold_timeout_s": self.cfg.hold_timeout, "resyncs": self.resyncs,
-                "vehicle_restarts": self.restarts, "rearms": self.rearms,
+                "hold_timeout_s": self.cfg.hold_timeout, "resyncs": self.interruptions.resyncs,
+                "vehicle_restarts": self.interruptions.restarts, "rearms": self.interruptions.rearms,
                 "vehicle_reported": self.vehicle_counts}

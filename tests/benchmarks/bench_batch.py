@@ -12,8 +12,7 @@ from __future__ import annotations
 import argparse
 import statistics
 
-from autopilot.study import command as study
-from autopilot.study import montecarlo
+from autopilot.study import cases, cosim, montecarlo, runners
 from link.description.scenarios import SCENARIOS
 from link.program.clock import WALL
 
@@ -21,16 +20,16 @@ from link.program.clock import WALL
 def scalar(scenario: str, duration: float) -> float:
     s, d = SCENARIOS[scenario], montecarlo.draws(1)[0]
     start = WALL.now()
-    for c in study.CASES:
-        case, vehicle = study.on_draw(c, d, None)
-        study.cosim.run(study.case_tables(s, case, 1e-3, vehicle), duration)
-    return len(study.CASES) * round(duration / 1e-3) / (WALL.now() - start)
+    for c in cases.CASES:
+        case, vehicle = cases.on_draw(c, d, None)
+        cosim.run(cases.case_tables(s, case, 1e-3, vehicle), duration)
+    return len(cases.CASES) * round(duration / 1e-3) / (WALL.now() - start)
 
 
 def batched(scenario: str, draws: int, duration: float) -> float:
     start = WALL.now()
-    study.batch_task(SCENARIOS[scenario], list(study.CASES), montecarlo.draws(draws), duration, 1e-3)
-    return len(study.CASES) * draws * round(duration / 1e-3) / (WALL.now() - start)
+    runners.batch_task(SCENARIOS[scenario], list(cases.CASES), montecarlo.draws(draws), duration, 1e-3)
+    return len(cases.CASES) * draws * round(duration / 1e-3) / (WALL.now() - start)
 
 
 def main() -> None:
@@ -45,7 +44,7 @@ def main() -> None:
     s, b = statistics.median(x for x, _ in pairs), statistics.median(y for _, y in pairs)
     ratio = statistics.median(y / x for x, y in pairs)
     print(f"scalar co-simulation  {s:12,.0f} vehicle-steps/s (median of {a.runs})")
-    print(f"batched, {len(study.CASES) * a.draws:4d} vehicles {b:12,.0f} vehicle-steps/s")
+    print(f"batched, {len(cases.CASES) * a.draws:4d} vehicles {b:12,.0f} vehicle-steps/s")
     print(f"batched / scalar      {ratio:12.1f} x (median of the per-repetition ratios)")
 
 

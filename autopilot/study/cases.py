@@ -1,0 +1,55 @@
+"""The study's cases: each a controller setting, run on every scenario and draw.
+
+Adding a case to the study is one registration in CASES.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from autopilot.config import ControllerSettings
+from autopilot.study import cosim, montecarlo
+from link.config.options import Options, Table, merge
+from link.description.rudders import RUDDERS
+from link.description.scenarios import Scenario
+from plant_sim.config import PLANT
+
+VEHICLE = Options(PLANT, RUDDERS)  # the vehicle options a study takes, over every scenario's own
+
+
+@dataclass(frozen=True, slots=True)
+class Case:
+    """A controller of the study: its `control` table (keys of ControllerSettings)."""
+
+    label: str
+    control: Table
+
+    @property
+    def settings(self) -> ControllerSettings:
+        return ControllerSettings(**self.control)
+
+
+CASES = (
+    Case("FL l=5", {"controller": "feedback_linearization", "lambda1": 5.0}),
+    Case("FL l=10/15", {"controller": "feedback_linearization", "lambda1": 10.0, "lambda2": 15.0}),
+    Case("adaptive", {"controller": "adaptive"}),
+    Case("fuzzy (paper rules)", {"controller": "fuzzy_adaptive", "rule_base": "paper"}),
+    Case("fuzzy (magnitude)", {"controller": "fuzzy_adaptive", "rule_base": "magnitude"}),
+    # the adaptive laws at FL's gain (issue 13): each law beside FL at equal lambda
+    Case("adaptive l=5", {"controller": "adaptive", "lambda1": 5.0, "lambda2": 5.0}),
+    Case("fuzzy (paper rules) l=5", {"controller": "fuzzy_adaptive", "rule_base": "paper",
+                                     "lambda1": 5.0, "lambda2": 5.0}),
+    Case("fuzzy (magnitude) l=5", {"controller": "fuzzy_adaptive", "rule_base": "magnitude",
+                                   "lambda1": 5.0, "lambda2": 5.0}),
+)
+
+
+def case_tables(scenario: Scenario, case: Case, dt: float, vehicle: Table | None = None) -> dict[str, Table]:
+    """What both sides read for one run: the scenario, the case's controller, the study's
+    vehicle options over them, one control period."""
+    return merge(cosim.tables_for(scenario.name, dt, control=case.control), vehicle)
+
+
+def on_draw(case: Case, draw: montecarlo.Draw, vehicle: Table | None) -> tuple[Case, Table]:
+    """A case and the vehicle options on one draw: its model error and its current's seed."""
+    return Case(case.label, merge(case.control, draw.control())), merge(vehicle, {"plant": draw.plant()})
