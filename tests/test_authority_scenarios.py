@@ -32,6 +32,7 @@ def test_the_demand_is_the_stated_fraction_of_the_rudders(vc_e, angle, rate):
     assert current["v_max"] == 0.025 and SCENARIOS["authority"].tables["run"]["reference"] == "inside"
 
 
+@pytest.mark.slow  # two periods of co-simulation: 5 s of CPU
 def test_feedback_linearization_commands_the_demand_on_the_plant():
     tables = cases.case_tables(SCENARIOS["authority"], cases.CASES[0], 1e-3)
     rec = cosim.run(tables, 2 * PERIOD)[0]

@@ -16,6 +16,7 @@ ADAPTIVE_CASES = [c for c in CASES if c.settings.controller != "feedback_lineari
 NOMINAL_DET = b_inv_det(nominal_parameters(PAPER))  # p1 p8 - p4 p5 at the paper's coefficients, u = 1
 
 
+@pytest.mark.slow  # 48 co-simulations of the study: 20 s of CPU
 @pytest.mark.parametrize("scenario", SCENARIOS.values(), ids=lambda s: s.name)
 @pytest.mark.parametrize("case", ADAPTIVE_CASES, ids=lambda c: c.label)
 def test_estimates_stay_in_the_box_and_finite(scenario, case):
