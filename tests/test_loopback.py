@@ -46,7 +46,8 @@ def test_recording_holds_expected_entities_and_counts(hil_run):
     # ACTUATOR_OUTPUT_STATUS at 50 Hz of model time: k = 0, 20, ..., 2000 (the last may
     # arrive after the loop has stopped listening).
     assert counts["alpha_s"] in (STEPS // 20, STEPS // 20 + 1) and counts["alpha_b"] == counts["alpha_s"]
-    assert counts["map/actual"] > 0 and counts["map/desired"] > 0
+    # a path point every map_every (20) steps, from the first: lockstep makes it exact
+    assert counts["map/actual"] == counts["map/desired"] == STEPS // 20
 
 
 def test_tlog_holds_expected_messages(hil_run):
