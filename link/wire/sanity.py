@@ -62,3 +62,11 @@ def local_position_problem(q: m.LocalPositionNed) -> str | None:
 
 def finite(*values: float) -> bool:
     return all(math.isfinite(x) for x in values)
+
+
+def whole(x: float, lo: int, hi: int) -> int | None:
+    """x as an int when it is finite, integral and lo <= x < hi; else None. A command's
+    parameter is a float on the wire: this comes before any int() of it (int(inf) raises)."""
+    if not (math.isfinite(x) and x == int(x) and lo <= x < hi):
+        return None
+    return int(x)

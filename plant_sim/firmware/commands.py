@@ -15,6 +15,7 @@ from collections.abc import Callable
 
 from link.wire import messages as m
 from link.wire.endpoint import Endpoint
+from link.wire.sanity import whole
 from plant_sim.firmware.failsafe import Failsafes
 from plant_sim.firmware.flavor import PX4_MAIN_MODE_SHIFT, Flavor, Watch
 from plant_sim.firmware.gate import Gate
@@ -81,15 +82,17 @@ class Commands:
     def _on_do_set_mode(self, cmd: m.CommandLong, rx: m.Received, now: float) -> int:
         """DO_SET_MODE: param1 base mode (CUSTOM_MODE_ENABLED), param2 the custom mode; PX4:
         param2 its main mode and param3 its sub mode (px4_custom_mode)."""
-        base, main, sub = cmd.params[0], cmd.params[1], cmd.params[2]
-        if not all(x == x and 0 <= x < 2**32 for x in (base, main)):
+        px4 = self.flavor.name == "px4"
+        sub = 0.0 if px4 and math.isnan(cmd.params[2]) else cmd.params[2]  # MAVSDK: NaN when unused
+        # px4_custom_mode: main and sub mode are a byte each, in bits 16-23 and 24-31
+        top = 256 if px4 else 2**32
+        base, main = whole(cmd.params[0], 0, 256), whole(cmd.params[1], 0, top)
+        sub_mode = whole(sub, 0, 256) if px4 else 0
+        if base is None or main is None or sub_mode is None:
             self.gate.refuse("bad_command", now, rx)
             return m.MAV_RESULT_DENIED
-        custom = int(main)
-        if self.flavor.name == "px4":
-            sub = 0 if sub != sub else sub  # MAVSDK sends NaN for an unused param
-            custom = (int(main) << PX4_MAIN_MODE_SHIFT) | (int(sub) << (PX4_MAIN_MODE_SHIFT + 8))
-        return self._set_mode(int(base), custom, rx, now)
+        custom = (main << PX4_MAIN_MODE_SHIFT) | (sub_mode << (PX4_MAIN_MODE_SHIFT + 8)) if px4 else main
+        return self._set_mode(base, custom, rx, now)
 
     def on_set_mode(self, msg: m.SetMode, rx: m.Received, now: float) -> None:
         """SET_MODE (deprecated, still sent by ground stations): no COMMAND_ACK (ArduPilot stopped

@@ -17,10 +17,12 @@ mavlink_receiver.cpp, which agree here:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 from link.wire import messages as m
 from link.wire.endpoint import Endpoint
+from link.wire.sanity import whole
 from plant_sim.firmware import publisher as pub
 from plant_sim.firmware.flavor import Flavor
 from plant_sim.firmware.publisher import Out, Publisher
@@ -87,20 +89,19 @@ class Station:
         self.pending.clear()
 
     def _request_message(self, cmd: m.CommandLong, link: Endpoint) -> int:
-        msg_id = cmd.params[0]
-        if not (msg_id == msg_id and 0 <= msg_id < 2**24):  # NaN, or no message id
+        msg_id = whole(cmd.params[0], 0, 2**24)
+        if msg_id is None:  # NaN, infinite, fractional, or no message id
             return m.MAV_RESULT_DENIED
-        return self._send(int(msg_id), link)
+        return self._send(msg_id, link)
 
     def _capabilities(self, cmd: m.CommandLong, link: Endpoint) -> int:
         return self._send(pub.AUTOPILOT_VERSION, link) if cmd.params[0] == 1.0 else m.MAV_RESULT_FAILED
 
     def _set_interval(self, cmd: m.CommandLong, link: Endpoint) -> int:
-        msg_id, interval_us = cmd.params[0], cmd.params[1]
+        msg_id, interval_us = whole(cmd.params[0], 0, 2**24), cmd.params[1]
         out = self._out(link)
-        if out is None or not (msg_id == msg_id and interval_us == interval_us):  # NaN
+        if out is None or msg_id is None or not math.isfinite(interval_us):
             return m.MAV_RESULT_DENIED
-        msg_id = int(msg_id)
         if msg_id == pub.SYS_STATUS:
             if interval_us > 0:
                 out.sys_status.period = min(max(interval_us * 1e-6, 1e-3), MAX_INTERVAL_S)

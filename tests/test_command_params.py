@@ -1,0 +1,68 @@
+"""Every command the vehicle implements, with NaN, +/-inf and out-of-range values in every
+parameter, from every kind of sender, in every flavor: answered, never a crash (issue 21, hole 1).
+
+A MAV_CMD's parameters are floats on the wire; int(inf) raises OverflowError, so a handler that
+converts before it validates dies on one datagram. In process: the frames are pymavlink's,
+decoded by the vehicle's own link, handled as the vehicle handles them. The separate-process
+attack is tests/test_attacks_vehicle.py's.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from link.wire import messages as m
+from link.wire.codec import PymavlinkCodec
+from link.wire.endpoint import Endpoint
+from link.wire.sanity import whole
+from plant_sim.firmware.vehicle import Vehicle, VehicleConfig
+from plant_sim.model.params import PlantParams
+from plant_sim.model.plant import Plant
+from tests.procs import free_port
+
+HOSTILE = (math.nan, math.inf, -math.inf, 3.4e38, -3.4e38, 2.0**32, 2.0**24, 256.0, -1.0, 0.5, 1.5)
+SENDERS = {"controller": (1, 191), "ground station": (255, 190), "stranger": (77, 1)}
+
+
+def vehicle(flavor: str) -> tuple[Vehicle, Endpoint]:
+    link = Endpoint(f"udpout:127.0.0.1:{free_port()}", 1, 1)  # nobody listens: sends go nowhere
+    return Vehicle(VehicleConfig(mode="realtime", flavor=flavor), Plant(PlantParams()), link), link
+
+
+def implemented(v: Vehicle) -> list[int]:
+    return sorted(set(v.commands.handlers) | set(v.station.commands))
+
+
+@pytest.mark.parametrize("flavor", ["generic", "px4", "ardupilot"])
+@pytest.mark.parametrize("sender", list(SENDERS))
+def test_every_command_with_hostile_parameters_is_answered(flavor, sender):
+    v, link = vehicle(flavor)
+    sent = 0
+    with link:
+        codec = PymavlinkCodec(*SENDERS[sender])
+        for command in implemented(v):
+            for index in range(7):
+                for value in HOSTILE:
+                    params = [0.0] * 7
+                    params[index] = value
+                    frames = [m.CommandLong(command, tuple(params), 1, 1)]  # type: ignore[arg-type]
+                    if index < 4:
+                        frames.append(m.CommandInt(command, tuple(params[:4])))  # type: ignore[arg-type]
+                    for msg in frames:
+                        for rx in link.codec.decode(codec.encode(msg), True):
+                            v.handle(rx, 0.0)  # raised OverflowError on inf before the fix
+                        sent += 1
+            for value in HOSTILE:  # every parameter hostile at once
+                for rx in link.codec.decode(codec.encode(m.CommandLong(command, (value,) * 7, 1, 1)), True):
+                    v.handle(rx, 0.0)
+                sent += 1
+    assert sent == len(implemented(v)) * (7 * len(HOSTILE) + 4 * len(HOSTILE) + len(HOSTILE))
+    assert all(math.isfinite(a) for a in v.command) and all(math.isfinite(x) for x in v.plant.x)
+
+
+def test_whole_takes_only_finite_integral_values_in_range():
+    assert whole(3.0, 0, 10) == 3 and whole(0.0, 0, 10) == 0
+    for bad in (math.nan, math.inf, -math.inf, 10.0, -1.0, 0.5, 1e300):
+        assert whole(bad, 0, 10) is None, bad
