@@ -66,3 +66,24 @@ def test_whole_takes_only_finite_integral_values_in_range():
     assert whole(3.0, 0, 10) == 3 and whole(0.0, 0, 10) == 0
     for bad in (math.nan, math.inf, -math.inf, 10.0, -1.0, 0.5, 1e300):
         assert whole(bad, 0, 10) is None, bad
+
+
+def _param_set(v: Vehicle, link: Endpoint, sender: str, name: str, value: float) -> None:
+    codec = PymavlinkCodec(*SENDERS[sender])
+    for rx in link.codec.decode(codec.encode(m.ParamSet(name, value, m.MAV_PARAM_TYPE_INT32, 1, 1)), True):
+        v.handle(rx, 0.0)
+
+
+def test_only_the_ground_station_and_the_controller_set_parameters_and_not_the_ids_while_armed():
+    # issue 21, hole 3: a PARAM_SET of the controller's id from anyone handed the rudders over.
+    v, link = vehicle("generic")
+    name = v.flavor.names["controller_system"]
+    with link:
+        _param_set(v, link, "stranger", name, 77.0)
+        assert v.gate.controller == (1, 191) and v.refused["param_not_authorised"] == 1
+        v.armed = True
+        _param_set(v, link, "ground station", name, 42.0)
+        assert v.gate.controller == (1, 191) and v.params.refused == 1  # kept while armed
+        v.armed = False
+        _param_set(v, link, "ground station", name, 42.0)
+        assert v.gate.controller == (42, 191)

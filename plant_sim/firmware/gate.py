@@ -26,6 +26,7 @@ REFUSALS: dict[str, tuple[int | None, str]] = {
     "replay": (1, "replayed"),
     "not_controller": (2, "not from controller"),
     "not_gcs": (2, "override not from GCS"),
+    "param_not_authorised": (2, "param set not from GCS"),  # nor from the controller
     "wrong_mode": (None, "rudder outside offboard mode"),
     "bad_mode": (3, "unknown mode"),
     "bad_command": (3, "bad command params"),

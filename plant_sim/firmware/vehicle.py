@@ -201,6 +201,8 @@ class Vehicle:
             self.commands.on_set_mode(msg, rx, now)
         elif kind is m.RcOverride:
             self.rudder_paths.on_rc_override(msg, rx, now)
+        elif kind is m.ParamSet and not (self.gate.from_gcs(rx) or self.gate.from_controller(rx)):
+            self.gate.refuse("param_not_authorised", now, rx)  # no reply: ArduPilot's SYSID_ENFORCE
         elif kind in _PARAM_MESSAGES and self.gate.addressed(rx):
             self.params.handle(msg, (via or self.link).send)
         elif kind in _ANSWERED and (kind is not m.MissionRequestList or self.gate.addressed(rx)):

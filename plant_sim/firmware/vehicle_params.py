@@ -6,6 +6,7 @@ The protocol that serves them is plant_sim.firmware.param_protocol.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import Protocol
 
 from link.wire import messages as m
@@ -32,6 +33,9 @@ class Tunable(Protocol):
 
     @property
     def full_scale(self) -> float: ...
+
+    @property
+    def armed(self) -> bool: ...
 
     @property
     def telemetry_rate(self) -> float: ...
@@ -79,7 +83,24 @@ def vehicle_parameters(v: Tunable) -> list[Param]:
         params.append(Param("RC_OVERRIDE_TIME", real, 0.0, 120.0, lambda: paths.rc_timeout,
                             lambda x: setattr(paths, "rc_timeout", x), "s an RC override holds"))
         params += servo_parameters(paths.servos)
-    return params
+    return [_locked_while_armed(p, v) if _safety(p.name, names) else p for p in params]
+
+
+def _safety(name: str, names: dict[str, str]) -> bool:
+    """Who commands, what limits the rudders and the failsafe, and which way a rudder turns: not
+    while armed (a servo's PWM calibration may be trimmed, as on ArduPilot)."""
+    keys = ("failsafe_timeout", "gcs_system", "controller_system", "controller_component", "rudder_limit",
+            "rudder_rate")
+    return name in {names[k] for k in keys} or name == "FS_GCS_ENABLE" or name.endswith("_REVERSED")
+
+
+def _locked_while_armed(p: Param, v: Tunable) -> Param:
+    def check(x: float, rule: Callable[[float], str | None] | None = p.check) -> str | None:
+        if v.armed:
+            return "cannot change while armed"
+        return rule(x) if rule is not None else None
+
+    return dataclasses.replace(p, check=check)
 
 
 def servo_parameters(servos: tuple[Servo, ...]) -> list[Param]:
