@@ -11,8 +11,11 @@ import math
 from autopilot.control.core import AutopilotCore
 from autopilot.controllers.base import Controller, Measurement
 from autopilot.guidance.reference import Reference
+from link.wire.endpoint import Endpoint
+from plant_sim.firmware.vehicle import Vehicle, VehicleConfig
 from plant_sim.model.params import PlantParams
 from plant_sim.model.plant import Plant
+from tests.procs import free_port
 
 
 def exact_measurement(plant: Plant) -> Measurement:
@@ -28,3 +31,10 @@ def run_exact(params: PlantParams, controller: Controller, reference: Reference,
     for _ in range(steps):
         plant.step(core.step(exact_measurement(plant)))
     return core, plant
+
+
+def offline_vehicle(mode: str = "realtime", flavor: str = "generic") -> tuple[Vehicle, Endpoint]:
+    """A vehicle whose link sends to a free loopback port nobody listens on: its handlers are
+    fed decoded frames by hand (vehicle.handle), its replies go nowhere."""
+    link = Endpoint(f"udpout:127.0.0.1:{free_port()}", 1, 1)
+    return Vehicle(VehicleConfig(mode=mode, flavor=flavor), Plant(PlantParams()), link), link

@@ -17,18 +17,11 @@ from link.wire import messages as m
 from link.wire.codec import PymavlinkCodec
 from link.wire.endpoint import Endpoint
 from link.wire.sanity import whole
-from plant_sim.firmware.vehicle import Vehicle, VehicleConfig
-from plant_sim.model.params import PlantParams
-from plant_sim.model.plant import Plant
-from tests.procs import free_port
+from plant_sim.firmware.vehicle import Vehicle
+from tests.inprocess import offline_vehicle
 
 HOSTILE = (math.nan, math.inf, -math.inf, 3.4e38, -3.4e38, 2.0**32, 2.0**24, 256.0, -1.0, 0.5, 1.5)
 SENDERS = {"controller": (1, 191), "ground station": (255, 190), "stranger": (77, 1)}
-
-
-def vehicle(flavor: str) -> tuple[Vehicle, Endpoint]:
-    link = Endpoint(f"udpout:127.0.0.1:{free_port()}", 1, 1)  # nobody listens: sends go nowhere
-    return Vehicle(VehicleConfig(mode="realtime", flavor=flavor), Plant(PlantParams()), link), link
 
 
 def implemented(v: Vehicle) -> list[int]:
@@ -38,7 +31,7 @@ def implemented(v: Vehicle) -> list[int]:
 @pytest.mark.parametrize("flavor", ["generic", "px4", "ardupilot"])
 @pytest.mark.parametrize("sender", list(SENDERS))
 def test_every_command_with_hostile_parameters_is_answered(flavor, sender):
-    v, link = vehicle(flavor)
+    v, link = offline_vehicle(flavor=flavor)
     sent = 0
     with link:
         codec = PymavlinkCodec(*SENDERS[sender])
@@ -76,7 +69,7 @@ def _param_set(v: Vehicle, link: Endpoint, sender: str, name: str, value: float)
 
 def test_only_the_ground_station_and_the_controller_set_parameters_and_not_the_ids_while_armed():
     # issue 21, hole 3: a PARAM_SET of the controller's id from anyone handed the rudders over.
-    v, link = vehicle("generic")
+    v, link = offline_vehicle(flavor="generic")
     name = v.flavor.names["controller_system"]
     with link:
         _param_set(v, link, "stranger", name, 77.0)

@@ -35,9 +35,8 @@ from link.description.coefficients import PAPER
 from link.wire import messages as m
 from link.wire.codec import PymavlinkCodec
 from link.wire.endpoint import Endpoint
-from plant_sim.firmware.vehicle import Vehicle, VehicleConfig
-from plant_sim.model.params import PlantParams
-from plant_sim.model.plant import Plant
+from plant_sim.firmware.vehicle import Vehicle
+from tests.inprocess import offline_vehicle
 from tests.procs import REPO, free_port, reap
 
 FUZZ = settings(max_examples=300, deadline=None, derandomize=True,
@@ -67,8 +66,7 @@ def hostile_floats() -> st.SearchStrategy[float]:
 
 # --- in process -----------------------------------------------------------------------------
 def make_vehicle(mode: str) -> tuple[Vehicle, Endpoint]:
-    link = Endpoint(f"udpout:127.0.0.1:{free_port()}", 1, 1)  # nobody listens: sends go nowhere
-    v = Vehicle(VehicleConfig(mode=mode), Plant(PlantParams()), link)
+    v, link = offline_vehicle(mode)
     v.armed = True
     v.awaited = 0
     return v, link
