@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
+from link.program.clock import SimClock
 from link.wire import messages as m
 from link.wire.codec import PymavlinkCodec
 from link.wire.signing import (
@@ -152,10 +153,26 @@ def test_our_signatures_verify_in_pymavlink_and_its_in_ours():
     frame = PymavlinkCodec(1, 191, SigningConfig(KEY, link_id=7)).encode(TARGET)
     (msg,) = theirs.parse_buffer(frame)
     assert msg.get_type() == "SET_ACTUATOR_CONTROL_TARGET" and msg._signed and msg._link_id == 7
+    _, rx = codecs()
     sender = mavlink2.MAVLink(None, 1, 191)
     sender.signing.secret_key, sender.signing.sign_outgoing = KEY, True
     sender.signing.timestamp = now_timestamp()
-    _, rx = codecs()
+    assert len(rx.decode(mavlink2.MAVLink_heartbeat_message(18, 8, 0, 0, 0, 3).pack(sender), True)) == 1
+
+
+def test_a_frame_signed_before_the_receiver_started_is_a_replay():
+    """Issue 21, hole 2: a frame captured in one run replays into the next however recent
+    it is, so whatever was signed before this side's signer existed is refused, in any
+    stream, passphrase keys included; the same sender's next frame passes."""
+    clock = SimClock(epoch=1.8e9)
+    sender = mavlink2.MAVLink(None, 1, 191)
+    sender.signing.secret_key, sender.signing.sign_outgoing = KEY, True
+    sender.signing.timestamp = now_timestamp(clock.unix())
+    captured = mavlink2.MAVLink_heartbeat_message(18, 8, 0, 0, 0, 3).pack(sender)
+    clock.advance(0.002)  # the receiver starts 2 ms later
+    rx = PymavlinkCodec(1, 1, SigningConfig(KEY), clock)
+    assert rx.decode(captured, True) == [] and rx.stats.replay == 1
+    sender.signing.timestamp = now_timestamp(clock.unix())  # signed at the receiver's start: new
     assert len(rx.decode(mavlink2.MAVLink_heartbeat_message(18, 8, 0, 0, 0, 3).pack(sender), True)) == 1
 
 

@@ -16,6 +16,7 @@ import os
 import re
 import stat
 import subprocess
+import threading
 import time
 
 import pytest
@@ -160,11 +161,13 @@ def test_the_store_is_rewritten_at_a_bounded_rate_and_never_goes_backwards(tmp_p
     key = tmp_path / "k"
     write_key(key)
     writes: list[int] = []
+    wrote = threading.Event()
     original = TimestampStore._replace
 
     def counting(self, value):
         writes.append(value)
         original(self, value)
+        wrote.set()
 
     monkeypatch.setattr(TimestampStore, "_replace", counting)
     clock = SimClock(epoch=time.time() + 10)
@@ -176,7 +179,8 @@ def test_the_store_is_rewritten_at_a_bounded_rate_and_never_goes_backwards(tmp_p
         for _ in range(1000):
             sent.append(stamp_of(codec.encode(TARGET)))
             clock.advance(0.001)
-        time.sleep(0.05)  # the writer thread's turn (the loop only hands it a number)
+        wrote.wait(5.0)  # the writer thread's turn (the loop only hands it a number); a
+        wrote.clear()    # second without a write due returns at the deadline, still bounded
     codec.signer.close()
     assert 3 <= len(writes) <= 8, writes  # about one a second, not one a frame (5000 frames)
     assert writes == sorted(writes)
@@ -297,3 +301,72 @@ def test_a_symlink_to_a_good_key_is_followed_and_checked_on_its_target(tmp_path)
     os.chmod(target, 0o644)
     with pytest.raises(SigningError, match="accessible by others"):
         read_key(link)
+
+
+# --- issue 21, hole 2: replay after kill -9 ---------------------------------------------------
+GCS = (255, 190)
+
+
+def _signed_arm(key) -> bytes:
+    gcs = mavlink2.MAVLink(None, *GCS)
+    gcs.signing.secret_key, gcs.signing.sign_outgoing = read_key(key), True
+    gcs.signing.timestamp = now_timestamp()
+    return mavlink2.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0).pack(gcs)
+
+
+def _vehicle(key, run_dir, port):
+    """A lockstep vehicle listening on `port` (udpin: it answers whoever it last heard)."""
+    run_dir.mkdir()
+    sim = start("plant_sim", "--connect", f"udpin:127.0.0.1:{port}", "--duration", "1.0",
+                "--tlog", str(run_dir / "vehicle.tlog"), "--summary", str(run_dir / "vehicle.json"),
+                "--signing-key", str(key))
+    err = LineWatcher(sim)
+    err.wait_for("vehicle ", timeout=30)
+    return sim, err
+
+
+def _armed_then_killed(tmp_path, key, tries: int = 3) -> bytes:
+    """A ground station's signed ARM that vehicle A obeyed, A then killed with -9 before its
+    timestamp file covered the ARM (A stores once a second: retried until that holds)."""
+    for attempt in range(tries):
+        port = free_port()
+        sim, _ = _vehicle(key, tmp_path / f"a{attempt}", port)
+        try:
+            arm = _signed_arm(key)
+            report = intrude(tmp_path, port, [arm], listen=0.5)
+        finally:
+            sim.kill()  # SIGKILL: no exit handler, no last store
+            sim.wait(timeout=30)
+        assert report["acks"] == [[400, m.MAV_RESULT_ACCEPTED]], report  # A obeyed it
+        if stamp_of(arm) > stored(key):
+            return arm
+    pytest.fail(f"vehicle A stored its timestamp within each of {tries} runs' ARM windows")
+
+
+@pytest.mark.slow
+def test_an_arm_captured_before_a_kill_is_a_replay_after_the_restart(tmp_path):
+    key = tmp_path / "signing.key"
+    write_key(key)
+    arm = _armed_then_killed(tmp_path, key)
+    b = tmp_path / "b"
+    port = free_port()
+    sim, sim_err = _vehicle(key, b, port)
+    ap = None
+    try:
+        attack = [arm] * 5
+        report = intrude(tmp_path, port, attack, interval=0.01, listen=0.3)
+        ap = start("autopilot", "--connect", f"udpout:127.0.0.1:{port}", "--run-dir", str(b / "ap"),
+                   "--duration", "1.0", "--tlog", str(b / "autopilot.tlog"), "--no-recording",
+                   "--signing-key", str(key))
+        _, ap_err = ap.communicate(timeout=60)
+        codes = ap.returncode, sim.wait(timeout=60)
+    finally:
+        reap(sim, *([ap] if ap is not None else []))
+    vehicle = json.loads((b / "vehicle.json").read_text())
+    accepted = len(attack) - vehicle["refused"]["replay"]
+    print(f"\nreplay after kill -9: sent {report['sent']}, accepted {accepted}, "
+          f"exit codes {codes}, acks {report['acks']}")
+    assert report["sent"] == len(attack) and report["acks"] == []
+    assert accepted == 0 and vehicle["refused"]["replay"] == len(attack)
+    assert codes == (0, 0), ap_err + sim_err.rest()  # B then ran normally with its own controller
+    assert vehicle["accepted"]["commands"] == 2  # B's own arm and disarm

@@ -419,15 +419,17 @@ def test_link_stamps_and_signing_follow_the_injected_clock(tmp_path):
         assert msg._timestamp == pytest.approx(clock.unix(), abs=1e-6)  # the record's stamp: unix()
         stamp = int.from_bytes(bytes(msg.get_msgbuf())[-12:-6], "little")
         assert stamp == now_timestamp(clock.unix())  # the signing timestamp: the same clock
-    # A receiver on this clock takes a new stream up to a minute old (1 ms short of it here),
-    # and refuses it 1 ms past the minute.
+    # Receivers on this clock, started when the frame was signed, take a new stream up to a
+    # minute old (1 ms short of it here), and refuse it 1 ms past the minute.
+    rx, rx2 = (PymavlinkCodec(1, 1, SigningConfig(key), clock) for _ in range(2))
     window_s = NEW_STREAM_WINDOW / 100_000
     clock.advance(window_s - 1e-3)
-    rx = PymavlinkCodec(1, 1, SigningConfig(key), clock)
     assert len(rx.decode(bytes(msg.get_msgbuf()), True)) == 1
     clock.advance(2e-3)
-    rx2 = PymavlinkCodec(1, 1, SigningConfig(key), clock)
     assert rx2.decode(bytes(msg.get_msgbuf()), True) == [] and rx2.stats.replay == 1
+    # One started a microsecond after the frame was signed refuses it as signed before its start.
+    rx3 = PymavlinkCodec(1, 1, SigningConfig(key), SimClock(start=5.0 + 1e-5, epoch=clock.epoch))
+    assert rx3.decode(bytes(msg.get_msgbuf()), True) == [] and rx3.stats.replay == 1
 
 
 def test_autopilot_counts_as_skipped_only_the_backlog_inside_the_run():

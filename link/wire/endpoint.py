@@ -120,12 +120,14 @@ class Endpoint:
         if not (1 <= system <= 255 and 0 <= component <= 255):
             raise ValueError(f"system id must be 1-255 and component id 0-255, got {system}, {component}")
         self.url, self.clock = url, clock
+        # The signer first: a frame it refuses as signed before its start was signed before
+        # our socket existed, so a genuine peer's first datagram is never one of them.
+        self.codec = PymavlinkCodec(system, component, signing, clock)
         self.raw = open_transport(url)
         self.faulty = FaultyTransport(self.raw, faults, f"{system}/{component}", clock) if faults else None
         self.transport: Any = self.faulty or self.raw
         self.datagram = bool(getattr(self.raw, "datagram", False))
         self._heard = self.raw.heard if self.datagram and getattr(self.raw, "listen", False) else None
-        self.codec = PymavlinkCodec(system, component, signing, clock)
         self.tlog = TlogWriter(tlog, clock, private=signing is not None) if tlog is not None else None
         if self.tlog is not None:
             self.codec.frames = []

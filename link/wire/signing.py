@@ -21,7 +21,16 @@ never seen before is accepted if it is at most one minute behind our own clock (
 spec's rule, and pymavlink's).
 
 That minute alone lets a frame recorded in one run be replayed into the next one (two runs
-with the same key, seconds apart). So, as the signing guide asks ("Timestamp Handling":
+with the same key, seconds apart). So every incoming frame signed before this Signer was
+made (this process's start: the endpoint makes it before it opens its socket) is a replay,
+whatever its stream, with any key. A frame captured from an earlier run, however recent,
+was signed before this run began; a genuine peer signs every frame after it, with its own
+clock. A peer whose clock runs behind ours is refused until its clock passes our start
+(on one machine, never); the receiver that ArduPilot and PX4 run accepts such a peer at
+once, and replays into a restart with it.
+
+A process killed with -9 writes nothing at exit, so the rule above, not the stored value,
+is what stops the frames of its last second. As the signing guide also asks ("Timestamp Handling":
 keep the timestamp in persistent storage, start from the greater of the clock and the stored
 value), a key *file* has a timestamp file beside it, `<key>.timestamp` (mode 0600, replaced
 atomically, under an flock on the key file so that the two sides of a run, which share the
@@ -325,14 +334,15 @@ class Signer:
         self.streams: dict[tuple[int, int, int], int] = {}  # only streams with a good signature
         self._keyed = hashlib.sha256(cfg.key)
         self._persist: _Persistence | None = None
-        self.floor = -1  # incoming timestamps at or below: replays (from an earlier run)
+        start = now_timestamp(clock.unix())
+        self.floor = start - 1  # incoming timestamps at or below: replays (signed before this run)
         if cfg.key_file is None:  # a passphrase key: nothing to keep a timestamp beside
-            self.signing.timestamp = now_timestamp(clock.unix())
+            self.signing.timestamp = start
             self._finalizer = None
             return
         store = TimestampStore(cfg.key_file)
-        self.floor = store.stored
-        self.signing.timestamp = max(now_timestamp(clock.unix()), self.floor + 1)
+        self.floor = max(self.floor, store.stored)
+        self.signing.timestamp = max(start, store.stored + 1)
         self._persist = persist = _Persistence(store, self.signing)
         try:  # at once, so that an unwritable place is refused at start, not found out later
             store.save(persist.value())
@@ -377,7 +387,7 @@ class Signer:
         stream = (frame[-13], frame[5], frame[6])
         stamp = int.from_bytes(frame[-12:-6], "little")
         if stamp <= self.floor:
-            return REPLAY  # at or below what this key file had seen or sent before this run
+            return REPLAY  # signed before this run began, or at or below what this key file had seen
         last = self.streams.get(stream)
         if last is not None:
             if stamp <= last:
