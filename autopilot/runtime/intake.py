@@ -2,8 +2,14 @@
 
 - only the vehicle found (its system and component id) is listened to; others are counted;
 - a state is an ODOMETRY, or (from a vehicle that sends none, as ArduPilot) a
-  LOCAL_POSITION_NED with the latest ATTITUDE; implausible values (link.wire.sanity) are counted
-  and dropped, so no NaN reaches the controller;
+  LOCAL_POSITION_NED with the latest ATTITUDE, when their stamps lie within one period (and the
+  millisecond of their resolution) of each other: a position is never paired with a stale
+  heading (`unpaired`), so when one half stops no state is made, and the loop holds, then
+  gives the vehicle up; implausible values (link.wire.sanity) are counted and dropped, so no
+  NaN reaches the controller;
+- only a state that advances the time base is heard: a stale or repeated one says nothing
+  of the vehicle's life (a dead vehicle's spoofed or a frozen clock's states do not keep the
+  link alive), so a stream that does not advance for the telemetry timeout is lost;
 - of the states one poll brings, only the newest is controlled on (a backlog after a stall
   is skipped, not replayed); an older stamp is stale and dropped; a repeated stamp (the
   lockstep vehicle saying its state again) marks a resend of the command already sent;
@@ -13,7 +19,13 @@
   the old base silent meanwhile for at least RESTART_STATES - 1 measured periods of wall time,
   and no armed HEARTBEAT from the vehicle since they began (a rebooted vehicle is disarmed).
   Until then the old time base is followed, and those states are dropped and counted
-  (`stale`, `stale/backstep`), not acted on.
+  (`stale`, `stale/backstep`), not acted on;
+- a stamp further ahead of the last than the wall time since the last advancing state, plus
+  JUMP_PERIODS periods (one spoofed ODOMETRY 30 s ahead, 10 ms after a genuine state, would
+  end the run), is held for the same evidence: RESTART_STATES in a row, each no older than
+  the one before, the time base followed silent meanwhile; until then dropped and counted
+  (`stale/ahead`). A vehicle back from a gap in real time is taken at once (its clock moved
+  no faster than ours); one running faster than real time, after RESTART_STATES states.
 
 Everything else from the vehicle (heartbeat, acks, text, status, outputs) is handed on.
 """
@@ -31,6 +43,8 @@ from link.wire import sanity
 REBOOT_BACKSTEP_S = 1.0  # vehicle s: its time going back further than this is a restart
 REBOOT_BACKSTEP_US = round(REBOOT_BACKSTEP_S * 1e6)
 RESTART_STATES = 5  # states of a new time base in a row before it is taken for a restart
+JUMP_PERIODS = 10  # a stamp further ahead of the last than this many periods: a new time base
+PAIR_SLACK_US = 1000  # ATTITUDE and LOCAL_POSITION_NED are stamped in whole ms
 
 
 @dataclass(slots=True)
@@ -58,7 +72,7 @@ class Poll:
     """What one poll of the link brought, sorted."""
 
     newest: State | None = None
-    heard: bool = False  # a plausible state arrived (new, repeated or stale)
+    heard: bool = False  # a state advanced the time base (a new or a restarted one)
     repeat: bool = False  # the last controlled state was said again
     restart_from_us: int | None = None  # set when the newest state is a restart; the stamp before
     others: list[m.Message] = field(default_factory=list)
@@ -74,7 +88,7 @@ class Intake:
         self._attitude: m.Attitude | None = None
         self._odometry_seen = False
         self.old_heard = -1.0  # wall time of the last state on the time base followed
-        self.candidate: list[int] | None = None  # a possible new time base: [states, last stamp]
+        self.candidate: list[int] | None = None  # a possible new time base: [states, last stamp, ahead]
         self._now = self._period = 0.0  # of the poll being sorted
 
     def _implausible(self, problem: str) -> None:
@@ -93,8 +107,8 @@ class Intake:
                 continue
             state = self._state(rx, poll)
             if state is not None:
-                poll.heard = True
                 self._classify(state, poll)
+        poll.heard = poll.newest is not None
         return poll
 
     def _state(self, rx: m.Received, poll: Poll) -> State | None:
@@ -112,7 +126,10 @@ class Intake:
         elif kind is m.LocalPositionNed:
             problem = sanity.local_position_problem(msg)
             if problem is None and not self._odometry_seen and self._attitude is not None:
-                return State(round(msg.time_s * 1e6), None, self._attitude, msg)
+                stamp_us = round(msg.time_s * 1e6)
+                if abs(stamp_us - round(self._attitude.time_s * 1e6)) <= self._period * 1e6 + PAIR_SLACK_US:
+                    return State(stamp_us, None, self._attitude, msg)
+                self.refused["unpaired"] += 1
         else:
             poll.others.append(msg)
             if kind is m.Heartbeat and msg.armed:
@@ -126,9 +143,12 @@ class Intake:
         """Keep the newest new state of a poll; count stale ones, mark repeats and restarts."""
         last = poll.newest.stamp_us if poll.newest is not None else self.last_us
         if s.stamp_us < last - REBOOT_BACKSTEP_US:
-            self._backstep(s, poll, last)
+            self._new_base(s, poll, last, ahead=False)
             return
-        if poll.restart_from_us is None:  # a state of the time base followed: it is alive
+        if last >= 0 and s.stamp_us - last > (JUMP_PERIODS * self._period + self._now - self.old_heard) * 1e6:
+            self._new_base(s, poll, last, ahead=True)  # further ahead than the silence explains
+            return
+        if poll.restart_from_us is None and s.stamp_us > last:  # the time base followed: alive
             self.candidate, self.old_heard = None, self._now
         if s.stamp_us > last:
             if poll.newest is not None:  # overtaken within the same poll
@@ -141,17 +161,21 @@ class Intake:
         elif poll.newest is None:
             poll.repeat = True  # the same stamp again
 
-    def _backstep(self, s: State, poll: Poll, last: int) -> None:
-        """A stamp far older than the time base followed: one more state of a new time base,
-        or a restart once there is the evidence (see the module's docstring)."""
+    def _new_base(self, s: State, poll: Poll, last: int, ahead: bool) -> None:
+        """A stamp far from the time base followed (older, or `ahead`): one more state of a new
+        time base, taken once there is the evidence (see the module's docstring); a new base
+        behind is a restart."""
         c = self.candidate
-        if c is not None and s.stamp_us >= c[1]:
+        if c is not None and s.stamp_us >= c[1] and c[2] == ahead:
             c[0] += 1
             c[1] = s.stamp_us
         else:
-            c = self.candidate = [1, s.stamp_us]
+            c = self.candidate = [1, s.stamp_us, ahead]
         if c[0] >= RESTART_STATES and self._now - self.old_heard >= (RESTART_STATES - 1) * self._period:
-            poll.newest, poll.restart_from_us = s, last
+            poll.newest = s  # (a state of the old base in this poll would have reset `c`)
+            if not ahead:
+                poll.restart_from_us = last
+            self.candidate = None
             return
         self.refused["stale"] += 1
-        self.refused["stale/backstep"] += 1
+        self.refused["stale/ahead" if ahead else "stale/backstep"] += 1
