@@ -41,6 +41,7 @@ from autopilot.controllers.fuzzy import (
     Triangle,
 )
 from autopilot.controllers.fuzzy import RuleBase as FuzzyRules
+from autopilot.guidance.capture import Authority
 from autopilot.guidance.reference import REFERENCES, ReferenceName
 from autopilot.runtime.actuation import Actuation, ActuatorConfig
 from autopilot.runtime.loop import LoopConfig
@@ -168,14 +169,23 @@ class ControllerSettings:
         return self.controller is not ControllerKind.FEEDBACK_LINEARIZATION
 
 
+class CaptureMode(enum.StrEnum):
+    AUTO = "auto"  # on wherever the rudders are limited
+    ON = "on"
+    OFF = "off"
+
+
 @dataclass(frozen=True, slots=True)
 class RunConfig:
     reference: ReferenceName = opt(ReferenceName.PAPER, "the desired trajectory")
+    capture: CaptureMode = opt(CaptureMode.AUTO, "start the reference at the vehicle's state and join "
+                               "the path inside the rudders' authority (auto: when they are limited)")
     dt: float = opt(1e-3, "nominal control period (lockstep, and the first step)", "model s")
     transient: float = opt(2.0, "run time excluded from the steady metrics", "model s")
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "reference", ReferenceName(self.reference))
+        object.__setattr__(self, "capture", CaptureMode(self.capture))
         if not (math.isfinite(self.dt) and self.dt > 0):
             raise OptionError(f"--dt must be positive, got {self.dt}")
         if not (math.isfinite(self.transient) and self.transient >= 0):
@@ -222,7 +232,16 @@ class Settings:
         s, limit = self.control, self.rudders.full_scale
         estimator = AccelerationEstimator(s.accel_tau) if s.needs_accelerations else None
         return AutopilotCore(build_controller(s, full_scale=limit), REFERENCES[self.run.reference],
-                             self.run.dt, estimator, full_scale=limit)
+                             self.run.dt, estimator, full_scale=limit, authority=self.authority())
+
+    def authority(self) -> Authority | None:
+        """What a capture may ask of the rudders, None when there is no capture."""
+        r, mode = self.rudders, self.run.capture
+        if mode is CaptureMode.OFF or (mode is CaptureMode.AUTO and r.limit is None):
+            return None
+        limit = r.full_scale if r.limit is None else min(r.limit, r.full_scale)
+        rate = None if r.rate_limit is None else r.rate_limit * self.scale.time  # rad per model s
+        return Authority(self.control.nominal(), limit, rate)
 
 
 def build_controller(s: ControllerSettings, full_scale: float | None = None) -> Controller:

@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from autopilot.guidance.demand import demand
 from autopilot.guidance.reference import INSIDE_REFERENCE
 from autopilot.study import cases, cosim
-from autopilot.study.authority import demand
 from link.description.coefficients import PAPER
 from link.description.rudders import RUDDER_PRESETS
 from link.description.scenarios import SCENARIOS

@@ -14,6 +14,7 @@ import numpy as np
 
 from autopilot.control.estimation import AccelerationEstimator
 from autopilot.controllers.base import Controller, Measurement, saturate
+from autopilot.guidance import capture
 from autopilot.guidance.reference import Reference
 from link import signals as sig
 from link.description.scale import Scale
@@ -71,8 +72,12 @@ class AutopilotCore:
     """Reference + controller + per-step trace of what was measured and commanded."""
 
     def __init__(self, controller: Controller, reference: Reference, dt: float,
-                 estimator: AccelerationEstimator | None = None, full_scale: float | None = None) -> None:
+                 estimator: AccelerationEstimator | None = None, full_scale: float | None = None,
+                 authority: capture.Authority | None = None) -> None:
         self.controller, self.reference, self.dt_nominal = controller, reference, dt
+        self.path = reference  # what the vehicle is to follow; `reference` may be a capture of it
+        self.authority = authority  # set: each start is captured inside it (autopilot.guidance.capture)
+        self.captures: list[capture.CaptureReference] = []
         self.estimator = estimator  # ydd, psidd for the adaptive laws' regressor
         self.full_scale = full_scale  # rad; commands beyond are scaled down (base.saturate)
         self.saturated = False
@@ -104,6 +109,8 @@ class AutopilotCore:
         psi = unwrap_yaw(meas.psi, self._psi_prev)
         if psi != meas.psi:
             meas = meas._replace(psi=psi)
+        if self._psi_prev is None and self.authority is not None:
+            ref = self._capture(meas)
         self._psi_prev = psi
         if self.estimator is not None:
             meas = self.estimator(meas, dt)
@@ -113,6 +120,14 @@ class AutopilotCore:
         self.last = row = TraceRow(t, y, psi, y_d, psi_d, y - y_d, psi - psi_d, alpha_s, alpha_b)
         self._rows.extend(row)
         return alpha_s, alpha_b
+
+    def _capture(self, meas: Measurement) -> capture.ReferenceSample:
+        """Plan the capture of this state onto the path; its sample at the state's time."""
+        assert self.authority is not None
+        start = capture.Start(meas.t, meas.y, meas.ydot, meas.psi, meas.r)
+        self.reference = plan = capture.plan(self.path, start, self.authority)
+        self.captures.append(plan)
+        return plan(meas.t)
 
     def trace(self) -> dict[str, np.ndarray]:
         data = np.frombuffer(self._rows, dtype=float).reshape(-1, len(TRACE_FIELDS)).copy()

@@ -101,7 +101,7 @@ FLYABLE_REFERENCE = AlignedSineReference(a_y=1.0, w_y=0.3)
 
 INSIDE_REFERENCE = AlignedSineReference(a_y=0.5, w_y=0.4)
 """The authority scenarios' reference: the plant's demand on it is 32 % of +/-0.4 rad and 3 % of
-2 rad/s (the bow rudder; autopilot.study.authority), leaving the rest for a current and errors."""
+2 rad/s (the bow rudder; autopilot.guidance.demand), leaving the rest for a current and errors."""
 
 
 class ReferenceName(enum.StrEnum):

@@ -48,11 +48,12 @@ SCENARIOS: MappingProxyType[str, Scenario] = MappingProxyType({s.name: s for s i
     _scenario("realistic", "rudders +/-0.4 rad, 2 rad/s, lag 0.1 s; flyable reference, psi0 = 20 deg",
               rudders=RUDDER_PRESETS["realistic"], plant={"psi0": 20.0}, run={"reference": "flyable"}),
     # Inside authority (issue 13): the plant's demand on the reference, computed by
-    # autopilot.study.authority, is 32 % of the rudders' +/-0.4 rad and 3 % of their 2 rad/s;
+    # autopilot.guidance.demand, is 32 % of the rudders' +/-0.4 rad and 3 % of their 2 rad/s;
     # with the current at its clip (0.025 m/s, held by sway: the heading is the reference's) 69 %.
     # psi0 = 11.31 deg starts on the reference's heading, atan(0.2): a start 3.7 deg off it
     # saturates the rudders and leaves the laws at lambda 10/15 in a limit cycle at the limits;
-    # 8.7 deg off, or 0.2 m off, leaves every law saturated for good (measured, 60 s runs).
+    # 8.7 deg off, or 0.2 m off, leaves every law saturated for good (measured, 60 s runs)
+    # unless the start is captured (--capture, on by default with limited rudders: docs/controllers.md).
     _scenario("authority", "realistic rudders; y_d = 0.5 sin 0.4t (demand 32 % of the limit), started "
               "on its heading",
               rudders=RUDDER_PRESETS["realistic"], plant={"psi0": 11.31}, run={"reference": "inside"}),

@@ -14,7 +14,6 @@ commands on the plant.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,16 +35,15 @@ class Demand:
 
 
 def demand(reference: Reference, plant: Coefficients, duration: float, u: float = 1.0, vc_e: float = 0.0,
-           dt: float = 1e-3) -> Demand:
-    """The plant's inverse along `reference` over [0, duration) (s), with an east current vc_e (m/s)."""
+           dt: float = 1e-3, start: float = 0.0) -> Demand:
+    """The plant's inverse along `reference` over [start, start + duration) (s), with an east
+    current vc_e (m/s)."""
     b_inv, a = np.linalg.inv(plant.B()), plant.A()
-    alpha = []
-    for k in range(round(duration / dt)):
-        s = reference(k * dt)
-        c, sn, r = math.cos(s.psi_d), math.sin(s.psi_d), s.psidot_d
-        v = (s.ydot_d - vc_e - u * sn) / c
-        vdot = (s.ydd_d - u * r * c + v * r * sn) / c
-        alpha.append(b_inv @ (np.array([vdot, s.psidd_d]) - u * (a @ np.array([v, r]))) / (u * u))
-    x = np.array(alpha)
-    peak, rate = np.max(np.abs(x), axis=0), np.max(np.abs(np.diff(x, axis=0)), axis=0) / dt
+    x = np.array([reference(start + k * dt) for k in range(round(duration / dt))])  # ReferenceSample rows
+    ydot, ydd, psi, r, rdot = x[:, 1], x[:, 2], x[:, 3], x[:, 4], x[:, 5]
+    c, sn = np.cos(psi), np.sin(psi)
+    v = (ydot - vc_e - u * sn) / c
+    vdot = (ydd - u * r * c + v * r * sn) / c
+    alpha = (b_inv @ (np.stack([vdot, rdot]) - u * (a @ np.stack([v, r])))).T / (u * u)
+    peak, rate = np.max(np.abs(alpha), axis=0), np.max(np.abs(np.diff(alpha, axis=0)), axis=0) / dt
     return Demand((float(peak[0]), float(peak[1])), (float(rate[0]), float(rate[1])))

@@ -1,0 +1,109 @@
+"""Issue 22, capture: a reference from the vehicle's own state onto the path, inside authority.
+
+The quintic's boundary values and derivatives are exact; the capture's derivatives agree
+with central differences of its values; its demand (the plant's inverse along it) is inside
+the fraction asked; and the starts that diverged on main (the issue's table) are captured and
+tracked in the co-simulation, which equals a lockstep run over UDP step for step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from autopilot.config import Settings
+from autopilot.guidance import capture as c
+from autopilot.guidance.demand import demand
+from autopilot.guidance.reference import FLYABLE_REFERENCE, INSIDE_REFERENCE, ReferenceError
+from autopilot.study.cosim import run, tables_for
+from link.description.coefficients import PAPER
+
+AUTHORITY = c.Authority(PAPER, 0.4, 2.0)  # realistic rudders, the paper's plant, 60 %
+
+
+def test_the_quintic_meets_its_ends_and_its_derivatives_are_its_own():
+    q = c.Quintic(t0=1.0, T=4.0, e0=0.7, e1=-0.3, T1=4.0)
+    assert q.at(1.0)[:3] == pytest.approx((0.7, -0.3, 0.0), abs=1e-15)
+    assert q.at(5.0 - 1e-12)[:3] == pytest.approx((0.0, 0.0, 0.0), abs=1e-9)  # (not the jerk)
+    assert q.at(5.0) == (0.0, 0.0, 0.0, 0.0) and q.at(9.0) == (0.0, 0.0, 0.0, 0.0)
+    h = 1e-5
+    for t in np.linspace(1.1, 4.9, 9):
+        lo, mid, hi = q.at(t - h), q.at(t), q.at(t + h)
+        for k in range(3):  # each derivative is the central difference of the one before
+            assert (hi[k] - lo[k]) / (2 * h) == pytest.approx(mid[k + 1], rel=1e-6, abs=1e-8)
+
+
+def _start(y=2.0, psi_deg=0.0, v=0.0, r=0.0, t=0.0) -> c.Start:
+    psi = math.radians(psi_deg)
+    return c.Start(t, y, math.sin(psi) + v * math.cos(psi), psi, r)
+
+
+@pytest.mark.parametrize("start", [_start(), _start(0.0, 5.0), _start(-0.5, 25.0, v=0.05, r=0.02, t=3.0)])
+def test_a_capture_starts_at_the_vehicle_and_ends_on_the_path(start):
+    ref = c.plan(FLYABLE_REFERENCE, start, AUTHORITY)
+    s = ref(start.t)
+    assert (s.y_d, s.ydot_d, s.psi_d, s.psidot_d) == pytest.approx(
+        (start.y, start.ydot, start.psi, start.r), abs=1e-9)  # every tracking error starts at zero
+    for t in (ref.end, ref.end + 1.7):
+        assert ref(t) == FLYABLE_REFERENCE(t)  # the path itself once captured
+    h = 1e-5
+    for t in np.linspace(start.t + 0.1, ref.end - 0.1, 7):  # derivatives consistent with values
+        lo, mid, hi = ref(t - h), ref(t), ref(t + h)
+        assert (hi.y_d - lo.y_d) / (2 * h) == pytest.approx(mid.ydot_d, abs=1e-7)
+        assert (hi.ydot_d - lo.ydot_d) / (2 * h) == pytest.approx(mid.ydd_d, abs=1e-6)
+        assert (hi.psi_d - lo.psi_d) / (2 * h) == pytest.approx(mid.psidot_d, abs=1e-7)
+        assert (hi.psidot_d - lo.psidot_d) / (2 * h) == pytest.approx(mid.psidd_d, abs=1e-5)
+
+
+@pytest.mark.parametrize("start", [_start(), _start(20.0), _start(0.0, 40.0)])
+def test_the_capture_asks_no_more_than_the_fraction_of_the_rudders(start):
+    ref = c.plan(INSIDE_REFERENCE, start, AUTHORITY)
+    d = demand(ref, PAPER, ref.end - start.t + c.TAIL, dt=c.DEMAND_DT, start=start.t)
+    angle, rate = d.fraction(0.4, 2.0)
+    assert angle <= 0.6 and rate <= 0.6
+    T, Tq = ref.y.T, ref.psi.T
+    half = c._with_times(INSIDE_REFERENCE, ref.y, ref.psi, 0.5 * T, 0.5 * ref.y.T1, Tq, 1.0)
+    assert not (c._in_chart(half) and AUTHORITY.admits(half, start.t, half.end - start.t + c.TAIL))
+
+
+def test_a_start_off_the_chart_is_refused_in_one_line():
+    line = (r"^no capture of the start \(cross-track error 0, heading error 109 deg\) inside 60% of the "
+            r"rudders' limits within 512 model s$")
+    with pytest.raises(ReferenceError, match=line):
+        c.plan(INSIDE_REFERENCE, _start(0.0, 120.0), AUTHORITY)
+
+
+def test_capture_is_on_only_where_the_rudders_are_limited():
+    paper = Settings.from_tables(tables_for())
+    assert paper.authority() is None and paper.core().authority is None  # the paper's run, as before
+    realistic = Settings.from_tables(tables_for("realistic"))
+    assert realistic.authority() == c.Authority(PAPER, 0.4, 2.0)
+    off = Settings.from_tables(tables_for("realistic", run={"capture": "off"}))
+    assert off.authority() is None
+    on = Settings.from_tables(tables_for(run={"capture": "on"}))
+    assert on.authority() is not None and on.authority().limit == 1000.0  # the wire's full scale
+
+
+# The issue's table: starts that diverged on main with realistic rudders (26-32 m RMS).
+ROWS = [("realistic", {"psi0": 5.0}), ("authority", {"y0": 0.5}), (None, {"psi0": 0.0, "y0": 2.0})]
+
+
+@pytest.mark.parametrize("scenario, plant", ROWS, ids=["psi0 5", "y0 0.5", "y0 2"])
+@pytest.mark.parametrize("capture", ["auto", "off"])
+def test_the_issue_s_starts_are_captured_and_tracked(scenario, plant, capture):
+    rudders = {} if scenario else {"limit": 0.4, "rate_limit": 2.0, "time_constant": 0.1, "full_scale": 0.4}
+    run_table = {"capture": capture} | ({} if scenario == "authority" else {"reference": "flyable"})
+    tables = tables_for(scenario, dt=0.01, plant=plant, rudders=rudders, run=run_table)
+    rec, core, _ = run(tables, 60.0)
+    t, e_y = np.array(rec.t), np.abs(np.array(rec.e_y))
+    saturated = np.abs(np.array([rec.alpha_s_cmd, rec.alpha_b_cmd])) >= 0.4 - 1e-9
+    if capture == "off":
+        assert e_y[-1000:].max() > 1.0  # what main did: the rudders at the limit, the vehicle gone
+        return
+    (plan,) = core.captures
+    after = t >= plan.end
+    assert plan.end < 40.0 and after.sum() > 1000
+    assert e_y[after].max() < 1e-3  # metres from the path itself, after the capture
+    assert not saturated[:, after].any()  # and no saturation once on it
