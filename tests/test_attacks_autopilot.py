@@ -103,23 +103,29 @@ def test_senders_on_16_ports_cannot_push_the_vehicle_out_of_the_peers(tmp_path, 
 
 
 def test_the_pinned_vehicle_stays_whoever_else_is_heard():
-    """The transport alone: pinned by ids, the vehicle's address outlives any number of others."""
-    from link.wire.transport import MAX_PEERS, UdpTransport
+    """The transport alone: pinned by ids, the link is the vehicle's: nobody else becomes a peer,
+    and the same ids from elsewhere move it only once the vehicle is silent for PEER_TIMEOUT_S."""
+    from link.wire.transport import MAX_PEERS, PEER_TIMEOUT_S, UdpTransport
 
     t = UdpTransport("udpin:127.0.0.1:0", "127.0.0.1", 0, listen=True)
     try:
         vehicle = ("127.0.0.1", 40000)
+        t.last_addr = ("127.0.0.1", 40999)
+        t.heard((255, 190), now=0.0)  # a ground station heard before the vehicle was found
         t.last_addr = vehicle
-        t.heard((1, 1))
+        t.heard((1, 1), now=0.0)
         t.pin(1, 1)
-        assert t.pinned == vehicle
+        assert t.pinned == vehicle and list(t.heard_peers) == [vehicle]
         for port in range(41000, 41000 + 4 * MAX_PEERS):
             t.last_addr = ("127.0.0.1", port)
-            t.heard((255, 190))
-        assert vehicle in t.heard_peers and len(t.heard_peers) == MAX_PEERS
-        t.last_addr = ("127.0.0.1", 39000)
-        t.heard((1, 1))  # the same ids from elsewhere later: the pin does not move
-        assert t.pinned == vehicle
+            t.heard((255, 190), now=1.0)
+        assert list(t.heard_peers) == [vehicle] and t.peers_refused == 4 * MAX_PEERS
+        elsewhere = ("127.0.0.1", 39000)
+        t.last_addr = elsewhere
+        t.heard((1, 1), now=PEER_TIMEOUT_S - 0.01)  # the vehicle's ids from elsewhere, the vehicle alive
+        assert t.pinned == vehicle and list(t.heard_peers) == [vehicle]
+        t.heard((1, 1), now=PEER_TIMEOUT_S)  # the vehicle silent for the timeout: its new address
+        assert t.pinned == elsewhere and list(t.heard_peers) == [elsewhere]
     finally:
         t.close()
 

@@ -176,6 +176,8 @@ def test_lean_path_is_taken_and_can_be_turned_off(monkeypatch):
     on, off = PymavlinkCodec(1, 1), PymavlinkCodec(1, 1, lean=False)
     assert on.encode(msg) == off.encode(msg) and calls == ["ATTITUDE"]
     frame = off.encode(msg)
+    # the receivers have other ids: a frame with a codec's own ids is refused (a reflection)
+    on, off = PymavlinkCodec(1, 191), PymavlinkCodec(1, 191, lean=False)
     assert on.decode(frame, True)[0].msg == off.decode(frame, True)[0].msg
     # only the pymavlink path goes through pymavlink's parser
     assert (on._parser.total_packets_received, off._parser.total_packets_received) == (0, 1)

@@ -79,6 +79,7 @@ class CodecStats:
     unsigned: int = 0  # signing on: no signature (or MAVLink 1)
     bad_signature: int = 0  # signing on: signed, but not with our key
     replay: int = 0  # signing on: good signature, old timestamp
+    own_id: int = 0  # our own system and component id: a frame of ours sent back (a loop or a reflection)
     last_rejected_from: tuple[int, int] | None = None  # sender ids of the last signing rejection
     by_type: dict[str, int] = field(default_factory=dict)
 
@@ -111,6 +112,12 @@ class PymavlinkCodec:
         self.well_formed = 0  # well-formed frames in the last decode() (signed or not, known or not)
         self.accepted = 0  # of those, the frames that passed signing (all of them with signing off)
         self.accepted_from: tuple[int, int] | None = None  # sender ids of the last accepted frame
+        # Of the accepted frames of the last decode(), one was newer than every signing timestamp
+        # this link had sent or accepted before it (always, signing off): only such a frame may
+        # make its sender a new udpin peer, so a recorded frame, still inside the new-stream
+        # minute, cannot (link.wire.transport.UdpTransport.heard).
+        self.accepted_fresh = False
+        self._own = (system, component)
 
     def encode(self, msg: m.Message) -> bytes:
         if self.signer is not None:
@@ -150,6 +157,7 @@ class PymavlinkCodec:
         out: list[m.Received] = []
         well_formed = accepted = 0
         accepted_from = None
+        self.accepted_fresh = False
         for pm in raw:
             name = pm._type  # get_type(), without the call
             if name == "BAD_DATA":
@@ -170,6 +178,7 @@ class PymavlinkCodec:
             frame = bytes(frame)  # kept in self.frames: a caller's buffer may be reused
         out: list[m.Received] = []
         src = (frame[5], frame[6])  # the header's sender ids; frame[4] is its seq
+        self.accepted_fresh = False
         ok = self._take(fields._type, fields, frame, src, frame[4], out)
         self.well_formed, self.accepted, self.accepted_from = 1, int(ok), src if ok else None
         return out
@@ -181,12 +190,25 @@ class PymavlinkCodec:
         stats = self.stats
         if self.frames is not None:
             self.frames.append(frame)
-        if self.signer is not None:
-            verdict = self.signer.check(frame)
+        if src == self._own:
+            # Nobody else sends with our ids: a loop, or one of our own (signed) frames sent
+            # back, which signing alone takes for a new stream. ArduPilot drops them too
+            # (MAVLink_routing::check_and_forward, "loopback of our own messages").
+            stats.own_id += 1
+            stats.last_rejected_from = src
+            return False
+        signer = self.signer
+        if signer is not None:
+            newest = signer.signing.timestamp  # one above our last stamp sent, or the newest accepted
+            verdict = signer.check(frame)
             if verdict is not None:
                 setattr(stats, verdict, getattr(stats, verdict) + 1)
                 stats.last_rejected_from = src
                 return False
+            if int.from_bytes(frame[-12:-6], "little") >= newest:
+                self.accepted_fresh = True
+        else:
+            self.accepted_fresh = True
         self._count_loss(src, seq)  # every accepted frame counts, decoded or not
         conv = _DECODERS.get(name)
         if conv is None:

@@ -159,7 +159,8 @@ class Endpoint:
             "bad": s.bad, "unknown": s.unknown, "lost": s.lost,
             "rejected": {"truncated": s.truncated, "oversize": self.oversize, "flood": self.flood_dropped,
                          "malformed": s.malformed,
-                         "unsigned": s.unsigned, "bad_signature": s.bad_signature, "replay": s.replay},
+                         "unsigned": s.unsigned, "bad_signature": s.bad_signature, "replay": s.replay,
+                         "own_id": s.own_id, "peer_refused": getattr(self.raw, "peers_refused", 0)},
             "signing": self.signing,
         }
         if self.faulty is not None:
@@ -210,7 +211,8 @@ class Endpoint:
                     tlog.write(frame)  # type: ignore[union-attr]
                 frames.clear()
             if heard is not None and codec.accepted:
-                heard(codec.accepted_from)  # a peer (udpin) once a frame passed signing: it gets telemetry
+                # a peer (udpin) once a frame passed signing: it gets telemetry
+                heard(codec.accepted_from, codec.accepted_fresh, self.clock.now())
             if got:
                 out.extend(got)
         self.received_datagrams += n

@@ -14,6 +14,7 @@ here a port in use is an error that says so. TCP and serial go through pymavlink
 from __future__ import annotations
 
 import errno
+import math
 import os
 import select
 import socket
@@ -25,6 +26,7 @@ from link.program.process import LinkError
 
 MAX_DATAGRAM = 65535
 MAX_PEERS = 8  # udpin: peers that get our telemetry
+PEER_TIMEOUT_S = 5.0  # udpin: a peer not heard for this long (the endpoint's clock) is forgotten
 PEER_CHECK_EVERY = 16  # udpout: datagrams from others read between two looks at the target's socket
 
 
@@ -82,10 +84,17 @@ class UdpTransport:
 
     A udpin peer is remembered once a datagram from it held a frame the codec accepted
     (well-formed, and signed with our key when signing is on: the endpoint calls `heard()`),
-    at most MAX_PEERS of them, the least recently heard forgotten first: a sender of junk or
-    of unsigned frames to a signed link gets nothing, and cannot push the real peers out.
-    `pin(system, component)` (the autopilot, once it has found its vehicle) pins the peer
-    that sends with those ids: it is never forgotten, whoever else is heard.
+    and, with signing on, only on a frame newer than every stamp this link had sent or
+    accepted (`fresh`): a frame recorded earlier, even one inside the new-stream minute,
+    makes no peer. At most MAX_PEERS peers; one is alive while heard within PEER_TIMEOUT_S
+    (MAVLink's heartbeat guide: disconnected after four or five missed 1 Hz heartbeats). A
+    live peer is never pushed out: a new sender finding every place taken by live peers gets
+    nothing (counted, `peers_refused`), and a dead peer is forgotten, so one spoofed frame
+    earns its source address at most PEER_TIMEOUT_S of replies.
+    `pin(system, component)` (the autopilot, once it has found its vehicle) makes the link the
+    vehicle's alone: from then on it sends to the one address that sends with those ids, and
+    moves to another only once that one has been silent for PEER_TIMEOUT_S (a restarted
+    vehicle on a new port); nobody else is answered.
     """
 
     datagram = True
@@ -101,8 +110,11 @@ class UdpTransport:
         self._peer_skip = 0
         self.target: tuple[str, int] | None = None
         self.heard_peers: OrderedDict[tuple[str, int], tuple[int, int] | None] = OrderedDict()  # -> ids
-        self.pinned: tuple[str, int] | None = None  # the peer never forgotten (pin())
+        self.pinned: tuple[str, int] | None = None  # the only peer once pinned (pin())
         self._pin_ids: tuple[int, int] | None = None
+        self._heard_at: dict[tuple[str, int], float] = {}  # peer -> when last heard
+        self._next_expiry = 0.0
+        self.peers_refused = 0  # accepted datagrams from a new sender that did not become a peer
         self.last_addr: tuple[str, int] | None = None
         self._latest: tuple[str, int] | None = None  # the most recently heard peer, already at the end
         try:
@@ -166,32 +178,64 @@ class UdpTransport:
         self.from_peer = self.last_addr in self.heard_peers or self.last_addr == self.target
         return data
 
-    def heard(self, ids: tuple[int, int] | None = None) -> None:
-        """The last datagram held an accepted frame (from system/component `ids`): remember its
-        sender as a peer (udpin only)."""
+    def heard(self, ids: tuple[int, int] | None = None, fresh: bool = True, now: float = 0.0) -> None:
+        """The last datagram held an accepted frame (from system/component `ids`; `fresh`: one
+        newer than any stamp of this link, always so unsigned), at `now`: its sender is alive,
+        and becomes a peer if it may (udpin only)."""
         addr = self.last_addr
         if not self.listen or addr is None:
             return
-        if self.pinned is None and ids is not None and ids == self._pin_ids:
-            self.pinned = addr
-        if addr == self._latest:
-            return
-        self._latest = addr
+        if now >= self._next_expiry:
+            self._expire(now)
         peers = self.heard_peers
         if addr in peers:
-            peers.move_to_end(addr)
-            peers[addr] = ids
+            self._heard_at[addr] = now
+            if addr != self._latest:
+                self._latest = addr
+                peers.move_to_end(addr)
+                peers[addr] = ids
+            return
+        if not (fresh and self._admit(addr, ids, now)):
+            self.peers_refused += 1
             return
         peers[addr] = ids
-        if len(peers) > MAX_PEERS:
-            oldest = next(a for a in peers if a != self.pinned)  # the pinned peer stays
-            del peers[oldest]
+        self._heard_at[addr] = now
+        self._latest = addr
+
+    def _admit(self, addr: tuple[str, int], ids: tuple[int, int] | None, now: float) -> bool:
+        """Whether a new sender becomes a peer: a free place, or (pinned) the vehicle's new address."""
+        if self._pin_ids is None:
+            return len(self.heard_peers) < MAX_PEERS  # the dead ones are already forgotten
+        if ids != self._pin_ids or self._alive(self.pinned, now):
+            return False
+        if self.pinned is not None:
+            self._forget(self.pinned)
+        self.pinned = addr
+        return True
+
+    def _alive(self, addr: tuple[str, int] | None, now: float) -> bool:
+        return addr is not None and now - self._heard_at.get(addr, -math.inf) < PEER_TIMEOUT_S
+
+    def _expire(self, now: float) -> None:
+        """Forget the peers silent for PEER_TIMEOUT_S (looked at once a second at most)."""
+        self._next_expiry = now + 1.0
+        for addr in [a for a in self.heard_peers if a != self.pinned and not self._alive(a, now)]:
+            self._forget(addr)
+
+    def _forget(self, addr: tuple[str, int]) -> None:
+        self.heard_peers.pop(addr, None)
+        self._heard_at.pop(addr, None)
+        if self._latest == addr:
+            self._latest = None
 
     def pin(self, system: int, component: int) -> None:
-        """Never forget the peer sending as system/component: the one most recently heard with
-        those ids, or else the first heard with them from now on (udpin only)."""
+        """Make this link the vehicle's (system/component) alone: the peer most recently heard
+        with those ids, or else the first heard with them from now on; every other peer is
+        forgotten and none is taken again (udpin only)."""
         self._pin_ids = (system, component)
         self.pinned = next((a for a, ids in reversed(self.heard_peers.items()) if ids == self._pin_ids), None)
+        for addr in [a for a in self.heard_peers if a != self.pinned]:
+            self._forget(addr)
 
     def write(self, data: bytes) -> None:
         # A peer gone or a full buffer loses this datagram, as UDP may. (try/except rather

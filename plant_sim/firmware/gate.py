@@ -2,12 +2,14 @@
 
 Authority: only messages addressed to this vehicle (or broadcast) are obeyed; rudder commands
 only from the configured controller (system and component id), or, for an RC override, the
-ground station's system id (ArduPilot's SYSID_MYGCS); arming and mode changes from either.
+ground station's system id (ArduPilot's SYSID_MYGCS); arming and mode changes from either;
+the rates of the controller's link (SET_MESSAGE_INTERVAL there) from the controller only.
 Every refusal is counted by kind,
 said in STATUSTEXT (at most once per `report_interval` wall s per kind, with the running
 count), carried in SYS_STATUS (errors_comm: frames that are not MAVLink; errors_count1:
-signing rejections; 2: commands from others; 3: values refused; 4: failsafes) and written
-to the summary. Signing verdicts are the codec's; the gate collects and reports them.
+signing rejections and frames with our own ids; 2: commands from others; 3: values refused;
+4: failsafes) and written to the summary. Signing verdicts are the codec's; the gate collects
+and reports them.
 """
 
 from __future__ import annotations
@@ -24,9 +26,11 @@ REFUSALS: dict[str, tuple[int | None, str]] = {
     "unsigned": (1, "unsigned"),
     "bad_signature": (1, "wrongly signed"),
     "replay": (1, "replayed"),
+    "own_id": (1, "with our own ids"),  # a loop, or our own frame sent back (a reflection)
     "not_controller": (2, "not from controller"),
     "not_gcs": (2, "override not from GCS"),
     "param_not_authorised": (2, "param set not from GCS"),  # nor from the controller
+    "interval_not_controller": (2, "rate change not from controller"),  # on the controller's link
     "wrong_mode": (None, "rudder outside offboard mode"),
     "bad_mode": (3, "unknown mode"),
     "bad_command": (3, "bad command params"),
@@ -48,9 +52,11 @@ REFUSALS: dict[str, tuple[int | None, str]] = {
     "malformed": (0, "malformed"),
     "unknown": (None, "unknown message"),
 }
-SIGNING_REFUSALS = ("unsigned", "bad_signature", "replay")
-_CODEC_COUNTERS = ("unsigned", "bad_signature", "replay", "bad", "truncated", "malformed", "unknown")
-_REPORTED_FROM_LINK = ("unsigned", "bad_signature", "replay", "bad", "truncated", "oversize", "malformed")
+SENDER_KNOWN = ("unsigned", "bad_signature", "replay", "own_id")  # the codec keeps their last sender
+_CODEC_COUNTERS = ("unsigned", "bad_signature", "replay", "own_id", "bad", "truncated", "malformed",
+                   "unknown")
+_REPORTED_FROM_LINK = ("unsigned", "bad_signature", "replay", "own_id", "bad", "truncated", "oversize",
+                       "malformed")
 
 Say = Callable[[int, str], None]
 
@@ -104,7 +110,7 @@ class Gate:
         self._reported[kind] = count
         self._next_report[kind] = now + self.report_interval
         src = (rx.system, rx.component) if rx is not None else (
-            self.link.codec.stats.last_rejected_from if kind in SIGNING_REFUSALS else None)
+            self.link.codec.stats.last_rejected_from if kind in SENDER_KNOWN else None)
         sender = f" {src[0]}/{src[1]}" if src else ""
         self.say(m.MAV_SEVERITY_WARNING, f"refused {new} {REFUSALS[kind][1]}{sender}; total {count}")
 
