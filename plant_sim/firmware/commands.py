@@ -47,12 +47,22 @@ class Commands:
         if handler is not None:
             result = handler(cmd, rx, now)
         elif cmd.command in self.station.commands:
-            result = self.station.commands[cmd.command](cmd, via)
+            result = self._station_command(cmd, rx, now, via)
         else:
             self.gate.refused["unsupported_command"] += 1
             result = m.MAV_RESULT_UNSUPPORTED
         self.publisher.ack(cmd.command, result, rx, via)
         self.station.after_ack()
+
+    def _station_command(self, cmd: m.CommandLong, rx: m.Received, now: float, via: Endpoint) -> int:
+        """A ground station's request (the Station's). The controller's link streams what the
+        controller steers by: its rates are the controller's to change, or the state it needs
+        could be stopped by anyone (ArduPilot's SYSID_ENFORCE, applied to the rates)."""
+        if (cmd.command == m.MAV_CMD_SET_MESSAGE_INTERVAL and via is self.publisher.link
+                and not self.gate.from_controller(rx)):
+            self.gate.refuse("interval_not_controller", now, rx)
+            return m.MAV_RESULT_DENIED
+        return self.station.commands[cmd.command](cmd, via)
 
     def _may_arm(self, rx: m.Received, now: float) -> bool:
         """Arming and modes: the controller or the ground station (as real autopilots allow)."""

@@ -1,7 +1,9 @@
 """What every ground station asks of a vehicle: its version, a message now, a message's rate.
 
 Answered for anyone who addresses the vehicle (they change nothing but what a link is sent),
-on the link the request came on. The conventions are ArduPilot's GCS_Common.cpp and PX4's
+on the link the request came on; a rate of the controller's link only for the controller
+(plant_sim.firmware.commands: anyone else is DENIED, or one datagram could stop the state the
+controller steers by). The conventions are ArduPilot's GCS_Common.cpp and PX4's
 mavlink_receiver.cpp, which agree here:
 - MAV_CMD_REQUEST_MESSAGE (param1: the message id): ACCEPTED and the message, FAILED for a
   message this vehicle cannot send;
