@@ -8,6 +8,17 @@ ArduPilot's GCS_Param.cpp does for a rejected set) and a STATUSTEXT naming the p
 Value encoding on the wire (the float param_value): PX4 puts an integer's bits into the
 float (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE), ArduPilot the integer's value cast to
 float (PARAM_ENCODE_C_CAST); the flavor says which (plant_sim.firmware.flavor).
+
+Reads are paced, since anyone may ask and one PARAM_REQUEST_LIST of a few bytes is answered
+with every parameter: each link has a queue that holds each parameter at most once (a list or
+a read asked again while it waits adds nothing), emptied by a token bucket on the vehicle's
+clock, PARAM_BURST replies at once and PARAM_RATE_HZ a second after them. A ground station
+still gets the whole list, at once (it is shorter than the burst); a flood of requests gets
+at most the bucket's rate, whatever it sends. PX4 sends a list the same way, at most 20 at a
+time over UDP and 3 on a radio (mavlink_parameters.cpp, MavlinkParametersManager::send);
+ArduPilot at most 5 per update without flow control and 30 % of the link's bandwidth
+(GCS_Param.cpp, queued_param_send). The echo of an accepted or refused PARAM_SET is not paced:
+only the ground station and the controller may set (plant_sim.firmware.vehicle).
 """
 
 from __future__ import annotations
@@ -21,6 +32,8 @@ from link.wire import messages as m
 
 Reply = Callable[[m.Message], None]
 Say = Callable[[int, str], None]
+PARAM_BURST = 20  # PARAM_VALUE replies a link may get at once (PX4's burst over UDP)
+PARAM_RATE_HZ = 20.0  # and a second after the burst (the vehicle's clock)
 
 
 @dataclass(frozen=True, slots=True)
@@ -61,6 +74,22 @@ def decode(wire: float, ptype: int, bytewise: bool) -> float:
     return float(struct.unpack("<i", struct.pack("<f", wire))[0])
 
 
+class _Paced:
+    """One link's read replies waiting (indices, each once, in the order asked) and its bucket."""
+
+    __slots__ = ("at", "pending", "reply", "tokens")
+
+    def __init__(self, reply: Reply, now: float) -> None:
+        self.reply, self.at = reply, now
+        self.pending: dict[int, None] = {}  # an ordered set
+        self.tokens = float(PARAM_BURST)
+
+    def refill(self, now: float) -> None:
+        if now > self.at:
+            self.tokens = min(float(PARAM_BURST), self.tokens + (now - self.at) * PARAM_RATE_HZ)
+        self.at = max(self.at, now)
+
+
 class ParamServer:
     def __init__(self, params: list[Param], bytewise: bool, say: Say) -> None:
         if len({p.name for p in params}) != len(params) or any(len(p.name) > 16 for p in params):
@@ -69,25 +98,54 @@ class ParamServer:
         self.by_name = {p.name: p for p in self.params}
         self.bytewise, self.say = bytewise, say
         self.refused = 0
+        self._paced: dict[Reply, _Paced] = {}  # by link (its bound send)
 
     def value_of(self, p: Param) -> m.ParamValue:
         index = self.params.index(p)
         return m.ParamValue(p.name, encode(p.get(), p.type, self.bytewise), p.type, len(self.params), index)
 
-    def handle(self, msg: m.Message, reply: Reply) -> bool:
-        """Answer a PARAM_* request (True), or leave the message alone (False)."""
+    def handle(self, msg: m.Message, reply: Reply, now: float) -> bool:
+        """Answer a PARAM_* request (True), or leave the message alone (False); `now`: the
+        vehicle's clock, which paces the reads."""
         if isinstance(msg, m.ParamRequestList):
-            for p in self.params:
-                reply(self.value_of(p))
+            self._queue(reply, now, range(len(self.params)))
         elif isinstance(msg, m.ParamRequestRead):
             p = self._find(msg.name, msg.index)
-            if p is not None:
-                reply(self.value_of(p))  # an unknown name gets no answer (PX4 and ArduPilot alike)
+            if p is not None:  # an unknown name gets no answer (PX4 and ArduPilot alike)
+                self._queue(reply, now, (self.params.index(p),))
         elif isinstance(msg, m.ParamSet):
             self._set(msg, reply)
         else:
             return False
         return True
+
+    @property
+    def waiting(self) -> int:
+        """Read replies queued on every link, not yet sent."""
+        return sum(len(q.pending) for q in self._paced.values())
+
+    def _queue(self, reply: Reply, now: float, indices: range | tuple[int, ...]) -> None:
+        q = self._paced.get(reply)
+        if q is None:
+            q = self._paced[reply] = _Paced(reply, now)
+        for i in indices:
+            q.pending.setdefault(i)
+        self._send(q, now)
+
+    def pump(self, now: float) -> None:
+        """The replies each link's bucket allows by `now`."""
+        for q in self._paced.values():
+            if q.pending:
+                self._send(q, now)
+
+    def _send(self, q: _Paced, now: float) -> None:
+        q.refill(now)
+        pending = q.pending
+        while pending and q.tokens >= 1.0:
+            i = next(iter(pending))
+            del pending[i]
+            q.tokens -= 1.0
+            q.reply(self.value_of(self.params[i]))  # the value in force when it goes
 
     def _find(self, name: str, index: int) -> Param | None:
         if index >= 0:

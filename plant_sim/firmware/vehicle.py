@@ -204,7 +204,7 @@ class Vehicle:
         elif kind is m.ParamSet and not (self.gate.from_gcs(rx) or self.gate.from_controller(rx)):
             self.gate.refuse("param_not_authorised", now, rx)  # no reply: ArduPilot's SYSID_ENFORCE
         elif kind in _PARAM_MESSAGES and self.gate.addressed(rx):
-            self.params.handle(msg, (via or self.link).send)
+            self.params.handle(msg, (via or self.link).send, now)
         elif kind in _ANSWERED and (kind is not m.MissionRequestList or self.gate.addressed(rx)):
             self.station.answer(msg, rx, via or self.link, self.cfg.boot_time + self.plant.t)
 
@@ -229,6 +229,7 @@ class Vehicle:
     def housekeeping(self, now: float) -> None:
         if self.report.due(now):
             self.gate.collect_link_refusals(now)
+        self.params.pump(now)
         self.publisher.housekeeping(now, heartbeat=self._heartbeat, status=self._sys_status)
 
     def _heartbeat(self) -> m.Heartbeat:
