@@ -120,11 +120,12 @@ class PairStarter:
 
 
 def intrude(tmp_path: Path, port: int, datagrams: list[bytes], interval: float = 0.002, listen: float = 0.2,
-            hello: str | None = None) -> dict[str, Any]:
-    """A third process (tests/intruder.py) puts `datagrams` on the wire to `port`; its report."""
+            hello: str | None = None, ports: int = 1) -> dict[str, Any]:
+    """A third process (tests/intruder.py) puts `datagrams` on the wire to `port`, from `ports`
+    sockets of its own in turn; its report."""
     plan = tmp_path / "plan.json"
     plan.write_text(json.dumps({"target": ["127.0.0.1", port], "datagrams": [d.hex() for d in datagrams],
-                                "interval": interval, "listen": listen, "hello": hello}))
+                                "interval": interval, "listen": listen, "hello": hello, "ports": ports}))
     proc = subprocess.run([sys.executable, "-m", "tests.intruder", str(plan)], capture_output=True, text=True,
                           timeout=60, cwd=REPO)
     assert proc.returncode == 0, proc.stderr

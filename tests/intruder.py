@@ -3,11 +3,12 @@
     python -m tests.intruder PLAN.json
 
 PLAN: {"target": [host, port], "datagrams": [hex, ...], "interval": s between datagrams,
-"listen": s to keep listening after the last one, "hello": hex sent first (optional)}.
+"listen": s to keep listening after the last one, "hello": hex sent first (optional),
+"ports": how many sockets (ports) of its own it sends from in turn (default 1)}.
 Prints one JSON line: {"sent": n, "received": {message type: count}, "acks": [[command,
-result], ...], "bytes_in": n}. The tests build the datagrams (pymavlink, in the test
-process); this process only puts them on the wire from its own socket and port, the way a
-second ground station or an attacker on the network would.
+result], ...], "bytes_in": n, "bytes_by_type": {message type: bytes}}. The tests build the
+datagrams (pymavlink, in the test process); this process only puts them on the wire from its
+own sockets and ports, the way a second ground station or an attacker on the network would.
 """
 
 from __future__ import annotations
@@ -34,40 +35,46 @@ def main(plan_path: str) -> int:
     parser.robust_parsing = True
     received: Counter[str] = Counter()
     acks: list[list[int]] = []
+    by_type: Counter[str] = Counter()
     bytes_in = 0
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.setblocking(False)
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(int(plan.get("ports", 1)))]
+    for s in socks:
+        s.setblocking(False)
 
     def drain(until: float) -> None:
         nonlocal bytes_in
         while (left := until - time.monotonic()) > 0:
-            if not select.select([sock], [], [], left)[0]:
+            readable = select.select(socks, [], [], left)[0]
+            if not readable:
                 return
-            for _ in range(10_000):
-                try:
-                    data, _ = sock.recvfrom(65535)
-                except (BlockingIOError, ConnectionRefusedError):
-                    break
-                bytes_in += len(data)
-                for msg in parser.parse_buffer(data) or []:
-                    received[msg.get_type()] += 1
-                    if msg.get_type() == "COMMAND_ACK":
-                        acks.append([msg.command, msg.result])
-                parser.buf, parser.buf_index, parser.expected_length = bytearray(), 0, 8
+            for sock in readable:
+                for _ in range(10_000):
+                    try:
+                        data, _ = sock.recvfrom(65535)
+                    except (BlockingIOError, ConnectionRefusedError):
+                        break
+                    bytes_in += len(data)
+                    for msg in parser.parse_buffer(data) or []:
+                        received[msg.get_type()] += 1
+                        by_type[msg.get_type()] += len(msg.get_msgbuf())
+                        if msg.get_type() == "COMMAND_ACK":
+                            acks.append([msg.command, msg.result])
+                    parser.buf, parser.buf_index, parser.expected_length = bytearray(), 0, 8
 
     sent = 0
     if plan.get("hello"):
-        sock.sendto(bytes.fromhex(plan["hello"]), target)
+        socks[0].sendto(bytes.fromhex(plan["hello"]), target)
         drain(time.monotonic() + 0.05)
-    for data in datagrams:
+    for i, data in enumerate(datagrams):
         try:
-            sock.sendto(data, target)
+            socks[i % len(socks)].sendto(data, target)
             sent += 1
         except (BlockingIOError, ConnectionRefusedError):
             pass
         drain(time.monotonic() + interval)
     drain(time.monotonic() + float(plan.get("listen", 0.2)))
-    print(json.dumps({"sent": sent, "received": dict(received), "acks": acks, "bytes_in": bytes_in}))
+    print(json.dumps({"sent": sent, "received": dict(received), "acks": acks, "bytes_in": bytes_in,
+                      "bytes_by_type": dict(by_type)}))
     return 0
 
 
