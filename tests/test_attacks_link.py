@@ -148,9 +148,13 @@ def test_a_recorded_signed_frame_of_a_new_stream_makes_no_peer(tmp_path, pair):
 def test_a_spoofed_heartbeat_gets_nothing_from_the_autopilot(tmp_path, pair):
     p = pair(RT, AP, duration=3.0)
     p.ap_err.wait_for("run time 0.5", timeout=30)
-    # a ground station's ids, then the vehicle's own from another address (the victim's, on a
-    # network where the source can be forged)
-    frames = [_heartbeat(mavlink2.MAVLink(None, 255, 190)), _heartbeat(mavlink2.MAVLink(None, 1, 1))]
+    # a ground station's ids, then another vehicle's, from the victim's address (its own, here;
+    # on a network the source can be forged). The vehicle's own ids from elsewhere are kept out
+    # too (test_attacks_autopilot: the pinned vehicle), but a disarmed heartbeat with them is
+    # believed by the supervisor, which would end this run.
+    other_vehicle = mavlink2.MAVLink_heartbeat_message(12, 0, 0, 0, MAV_STATE_ACTIVE, 3).pack(  # submarine
+        mavlink2.MAVLink(None, 2, 1))
+    frames = [_heartbeat(mavlink2.MAVLink(None, 255, 190)), other_vehicle]
     report = intrude(tmp_path, p.port, frames, interval=0.1, listen=1.0)
     p.wait_ok()
     s = p.summary()
