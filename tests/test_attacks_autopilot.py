@@ -104,8 +104,8 @@ def test_senders_on_16_ports_cannot_push_the_vehicle_out_of_the_peers(tmp_path, 
 
 def test_the_pinned_vehicle_stays_whoever_else_is_heard():
     """The transport alone: pinned by ids, the link is the vehicle's: nobody else becomes a peer,
-    and the same ids from elsewhere move it only once the vehicle is silent for PEER_TIMEOUT_S."""
-    from link.wire.transport import MAX_PEERS, PEER_TIMEOUT_S, UdpTransport
+    and the same ids from elsewhere move it only once the vehicle is silent for the pin's silence."""
+    from link.wire.transport import MAX_PEERS, UdpTransport
 
     t = UdpTransport("udpin:127.0.0.1:0", "127.0.0.1", 0, listen=True)
     try:
@@ -114,17 +114,17 @@ def test_the_pinned_vehicle_stays_whoever_else_is_heard():
         t.heard((255, 190), now=0.0)  # a ground station heard before the vehicle was found
         t.last_addr = vehicle
         t.heard((1, 1), now=0.0)
-        t.pin(1, 1)
+        t.pin(1, 1, silence=0.3)
         assert t.pinned == vehicle and list(t.heard_peers) == [vehicle]
         for port in range(41000, 41000 + 4 * MAX_PEERS):
             t.last_addr = ("127.0.0.1", port)
-            t.heard((255, 190), now=1.0)
+            t.heard((255, 190), now=0.1)
         assert list(t.heard_peers) == [vehicle] and t.peers_refused == 4 * MAX_PEERS
         elsewhere = ("127.0.0.1", 39000)
         t.last_addr = elsewhere
-        t.heard((1, 1), now=PEER_TIMEOUT_S - 0.01)  # the vehicle's ids from elsewhere, the vehicle alive
+        t.heard((1, 1), now=0.29)  # the vehicle's ids from elsewhere, the vehicle alive
         assert t.pinned == vehicle and list(t.heard_peers) == [vehicle]
-        t.heard((1, 1), now=PEER_TIMEOUT_S)  # the vehicle silent for the timeout: its new address
+        t.heard((1, 1), now=0.3)  # the vehicle silent for the pin's silence: its new address
         assert t.pinned == elsewhere and list(t.heard_peers) == [elsewhere]
     finally:
         t.close()

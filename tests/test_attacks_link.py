@@ -118,7 +118,7 @@ def test_a_sides_own_signed_frame_sent_back_is_refused(tmp_path, pair, side):
 def test_a_recorded_signed_frame_of_a_new_stream_makes_no_peer(tmp_path, pair):
     """Signed with the key but 0.5 s old when it arrives (a capture, say, of a ground station's
     frame to another port): the signing rules take it (a new stream, under a minute old), but
-    it does not advance the link's timestamp, so its sender is not answered."""
+    the link has accepted newer frames since (the autopilot's), so its sender is not answered."""
     key = tmp_path / "signing.key"
     secret = write_key(key)
     p = pair([*RT, "--signing-key", str(key)], [*AP, "--signing-key", str(key)], duration=3.0,
@@ -128,7 +128,7 @@ def test_a_recorded_signed_frame_of_a_new_stream_makes_no_peer(tmp_path, pair):
     gcs.signing.secret_key, gcs.signing.sign_outgoing = secret, True
     gcs.signing.timestamp = now_timestamp()
     recorded = _heartbeat(gcs)
-    p.ap_err.wait_for("run time 1.0", timeout=30)  # both sides have signed 100 frames a second since
+    p.ap_err.wait_for("run time 1.0", timeout=30)  # the autopilot has signed 100 frames a second since
     report = intrude(tmp_path, p.port, [recorded], listen=1.0)
     p.wait_ok()
     link = p.vehicle_summary()["link"]
@@ -137,9 +137,7 @@ def test_a_recorded_signed_frame_of_a_new_stream_makes_no_peer(tmp_path, pair):
     peer_refused = link["rejected"].get("peer_refused", 0)
     print(f"\nrecorded signed frame, new stream: 1 sent, accepted by signing ({rejected} refused), "
           f"{peer_refused} peer refused; {got} frames ({report['bytes_in']} bytes) back in 1 s")
-    # at least the recorded frame (a genuine first frame may also be overtaken by one of the
-    # vehicle's own stamps: its next one is taken)
-    assert rejected == 0 and peer_refused >= 1
+    assert rejected == 0 and peer_refused == 1
     assert got == 0 and report["bytes_in"] == 0, report
 
 
@@ -287,10 +285,11 @@ def test_own_ids_are_refused_and_only_fresh_signed_frames_make_peers():
     other = PymavlinkCodec(1, 1, SigningConfig(key), clock)
     mine = me.encode(m.Heartbeat(m.MAV_TYPE_ONBOARD_CONTROLLER, m.MAV_AUTOPILOT_INVALID))
     assert me.decode(mine, True) == [] and me.stats.own_id == 1 and not me.accepted
-    early = other.encode(m.Heartbeat(m.MAV_TYPE_SUBMARINE, 0))
-    for _ in range(3):
-        me.encode(m.Heartbeat(m.MAV_TYPE_ONBOARD_CONTROLLER, m.MAV_AUTOPILOT_INVALID))  # stamps move on
-    assert me.decode(early, True) and me.accepted and not me.accepted_fresh  # taken, but no new peer
+    third = PymavlinkCodec(255, 190, SigningConfig(key), clock)
+    recorded = third.encode(m.Heartbeat(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID))
     clock.advance(0.001)
-    late = other.encode(m.Heartbeat(m.MAV_TYPE_SUBMARINE, 0))
-    assert me.decode(late, True) and me.accepted_fresh
+    assert me.decode(other.encode(m.Heartbeat(m.MAV_TYPE_SUBMARINE, 0)), True) and me.accepted_fresh
+    assert me.decode(recorded, True) and me.accepted and not me.accepted_fresh  # taken, but makes no peer
+    clock.advance(0.001)
+    assert me.decode(third.encode(m.Heartbeat(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID)), True)
+    assert me.accepted_fresh

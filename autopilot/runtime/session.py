@@ -58,7 +58,9 @@ class Session:
             self.send_heartbeat(self.clock.now())
         pin = getattr(getattr(self.link, "raw", None), "pin", None)
         if pin is not None:
-            pin(*self.vehicle)  # udpin: the vehicle's address is never pushed out by other peers
+            # udpin: only the vehicle is answered, at its address until silent for the hold
+            # timeout (after which it is not steered anyway): then at the address its ids come from
+            pin(*self.vehicle, self.cfg.hold_timeout)
         log.info("vehicle %d/%d found on %s; signing %s", *self.vehicle, self.link.describe(),
                  "on" if self.link.signing else "off")
         return self.vehicle

@@ -112,11 +112,12 @@ class PymavlinkCodec:
         self.well_formed = 0  # well-formed frames in the last decode() (signed or not, known or not)
         self.accepted = 0  # of those, the frames that passed signing (all of them with signing off)
         self.accepted_from: tuple[int, int] | None = None  # sender ids of the last accepted frame
-        # Of the accepted frames of the last decode(), one was newer than every signing timestamp
-        # this link had sent or accepted before it (always, signing off): only such a frame may
-        # make its sender a new udpin peer, so a recorded frame, still inside the new-stream
-        # minute, cannot (link.wire.transport.UdpTransport.heard).
+        # Of the accepted frames of the last decode(), one was signed later than every frame this
+        # link had accepted before it, from any stream (always so, signing off): only such a
+        # frame may make its sender a new udpin peer, so a recorded one, still inside the
+        # new-stream minute, cannot once the link has heard newer (UdpTransport.heard).
         self.accepted_fresh = False
+        self._newest_in = -1  # the newest signing timestamp accepted
         self._own = (system, component)
 
     def encode(self, msg: m.Message) -> bytes:
@@ -197,15 +198,15 @@ class PymavlinkCodec:
             stats.own_id += 1
             stats.last_rejected_from = src
             return False
-        signer = self.signer
-        if signer is not None:
-            newest = signer.signing.timestamp  # one above our last stamp sent, or the newest accepted
-            verdict = signer.check(frame)
+        if self.signer is not None:
+            verdict = self.signer.check(frame)
             if verdict is not None:
                 setattr(stats, verdict, getattr(stats, verdict) + 1)
                 stats.last_rejected_from = src
                 return False
-            if int.from_bytes(frame[-12:-6], "little") >= newest:
+            stamp = int.from_bytes(frame[-12:-6], "little")
+            if stamp > self._newest_in:
+                self._newest_in = stamp
                 self.accepted_fresh = True
         else:
             self.accepted_fresh = True

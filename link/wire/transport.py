@@ -84,17 +84,18 @@ class UdpTransport:
 
     A udpin peer is remembered once a datagram from it held a frame the codec accepted
     (well-formed, and signed with our key when signing is on: the endpoint calls `heard()`),
-    and, with signing on, only on a frame newer than every stamp this link had sent or
+    and, with signing on, only on a frame signed later than every frame this link had
     accepted (`fresh`): a frame recorded earlier, even one inside the new-stream minute,
-    makes no peer. At most MAX_PEERS peers; one is alive while heard within PEER_TIMEOUT_S
-    (MAVLink's heartbeat guide: disconnected after four or five missed 1 Hz heartbeats). A
-    live peer is never pushed out: a new sender finding every place taken by live peers gets
-    nothing (counted, `peers_refused`), and a dead peer is forgotten, so one spoofed frame
-    earns its source address at most PEER_TIMEOUT_S of replies.
+    makes no peer once the link has heard a newer one. At most MAX_PEERS peers; one is alive
+    while heard within PEER_TIMEOUT_S (MAVLink's heartbeat guide: disconnected after four or
+    five missed 1 Hz heartbeats). A live peer is never pushed out: a new sender finding every
+    place taken by live peers gets nothing (counted, `peers_refused`), and a dead peer is
+    forgotten, so one spoofed frame earns its source address at most PEER_TIMEOUT_S of replies.
     `pin(system, component)` (the autopilot, once it has found its vehicle) makes the link the
     vehicle's alone: from then on it sends to the one address that sends with those ids, and
-    moves to another only once that one has been silent for PEER_TIMEOUT_S (a restarted
-    vehicle on a new port); nobody else is answered.
+    moves to another only once that one has been silent for the pin's `silence` (a restarted
+    vehicle on a new port: the autopilot gives its hold timeout, the silence after which it
+    already stops steering); nobody else is answered.
     """
 
     datagram = True
@@ -112,6 +113,7 @@ class UdpTransport:
         self.heard_peers: OrderedDict[tuple[str, int], tuple[int, int] | None] = OrderedDict()  # -> ids
         self.pinned: tuple[str, int] | None = None  # the only peer once pinned (pin())
         self._pin_ids: tuple[int, int] | None = None
+        self._pin_silence = PEER_TIMEOUT_S
         self._heard_at: dict[tuple[str, int], float] = {}  # peer -> when last heard
         self._next_expiry = 0.0
         self.peers_refused = 0  # accepted datagrams from a new sender that did not become a peer
@@ -180,7 +182,7 @@ class UdpTransport:
 
     def heard(self, ids: tuple[int, int] | None = None, fresh: bool = True, now: float = 0.0) -> None:
         """The last datagram held an accepted frame (from system/component `ids`; `fresh`: one
-        newer than any stamp of this link, always so unsigned), at `now`: its sender is alive,
+        signed later than any this link accepted, always so unsigned), at `now`: its sender is alive,
         and becomes a peer if it may (udpin only)."""
         addr = self.last_addr
         if not self.listen or addr is None:
@@ -206,15 +208,15 @@ class UdpTransport:
         """Whether a new sender becomes a peer: a free place, or (pinned) the vehicle's new address."""
         if self._pin_ids is None:
             return len(self.heard_peers) < MAX_PEERS  # the dead ones are already forgotten
-        if ids != self._pin_ids or self._alive(self.pinned, now):
+        if ids != self._pin_ids or self._alive(self.pinned, now, self._pin_silence):
             return False
         if self.pinned is not None:
             self._forget(self.pinned)
         self.pinned = addr
         return True
 
-    def _alive(self, addr: tuple[str, int] | None, now: float) -> bool:
-        return addr is not None and now - self._heard_at.get(addr, -math.inf) < PEER_TIMEOUT_S
+    def _alive(self, addr: tuple[str, int] | None, now: float, timeout: float = PEER_TIMEOUT_S) -> bool:
+        return addr is not None and now - self._heard_at.get(addr, -math.inf) < timeout
 
     def _expire(self, now: float) -> None:
         """Forget the peers silent for PEER_TIMEOUT_S (looked at once a second at most)."""
@@ -228,11 +230,12 @@ class UdpTransport:
         if self._latest == addr:
             self._latest = None
 
-    def pin(self, system: int, component: int) -> None:
+    def pin(self, system: int, component: int, silence: float = PEER_TIMEOUT_S) -> None:
         """Make this link the vehicle's (system/component) alone: the peer most recently heard
         with those ids, or else the first heard with them from now on; every other peer is
-        forgotten and none is taken again (udpin only)."""
-        self._pin_ids = (system, component)
+        forgotten and none is taken again, but the vehicle's ids from another address once the
+        pinned one has been silent for `silence` s (udpin only)."""
+        self._pin_ids, self._pin_silence = (system, component), silence
         self.pinned = next((a for a, ids in reversed(self.heard_peers.items()) if ids == self._pin_ids), None)
         for addr in [a for a in self.heard_peers if a != self.pinned]:
             self._forget(addr)
