@@ -215,7 +215,7 @@ class Settings:
                    build(Scale, tables.get("scale"), "scale"))
 
     def actuation(self) -> Actuation:
-        return Actuation(full_scale=self.rudders.full_scale, cfg=self.actuator)
+        return Actuation(full_scale=self.rudders.full_scale, cfg=self.actuator, rudders=self.rudders)
 
     def core(self) -> AutopilotCore:
         """Reference, controller, estimator; commands saturate at the wire's full scale."""

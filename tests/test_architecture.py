@@ -19,7 +19,9 @@ REPO = Path(__file__).resolve().parent.parent
 # The plant_sim modules each launcher may import: what it imports today. A new one must be added
 # here on purpose, so reaching into the simulator's internals (dynamics, integrator) shows up.
 LAUNCHERS: dict[str, set[str]] = {
-    "autopilot/launch/hil.py": {"plant_sim.config", "plant_sim.firmware.vehicle"},  # options, Mode
+    # options, Mode, and the actuator paths each flavor takes (the profile it gets)
+    "autopilot/launch/hil.py": {"plant_sim.config", "plant_sim.firmware.vehicle",
+                                "plant_sim.firmware.flavor"},
     "autopilot/study/cases.py": {"plant_sim.config"},  # the plant's options a study takes
     "autopilot/study/scoring.py": {"plant_sim.config"},  # the rudder limit it counts saturation by
     "autopilot/study/cosim.py": {"plant_sim.config", "plant_sim.model.plant", "plant_sim.firmware.vehicle"},

@@ -25,6 +25,7 @@ from link.description.rudders import RUDDER_PRESETS
 from link.description.scenarios import SCENARIOS
 from plant_sim import cli as sim_cli
 from plant_sim import config as vehicle_config
+from plant_sim.firmware.flavor import FLAVORS
 
 TEXT_CANDIDATES = {"--rules": ["VL,M,S,M,VL"]}  # a text option's valid non-default values
 
@@ -55,8 +56,13 @@ def _settings(side: str, argv: list[str]):
 
 def _through_hil(side: str, argv: list[str]):
     """What auv-hil gives that side for these flags: its plan, rendered and parsed by the side."""
-    # an autopilot's flags with a real-time vehicle: lockstep refuses the profiles without a stamp
-    p = hil.plan(hil.parser().parse_args(argv if side == "vehicle" else [*argv, "--mode", "realtime"]))
+    # an autopilot's flags with a real-time vehicle (lockstep refuses the profiles without a
+    # stamp) of a flavor that takes the profile given (auv-hil refuses one it does not take)
+    if side == "autopilot":
+        profile = argv[argv.index("--actuator") + 1] if "--actuator" in argv else None
+        flavor = [f.name for f in FLAVORS.values() if profile in {str(path) for path in f.paths}]
+        argv = [*argv, "--mode", "realtime", *(["--flavor", flavor[0]] if profile else [])]
+    p = hil.plan(hil.parser().parse_args(argv))
     if side == "vehicle":
         return _settings(side, vehicle_config.OPTIONS.argv(p.vehicle_tables))
     return _settings(side, autopilot_config.OPTIONS.argv(p.autopilot_tables))

@@ -30,6 +30,7 @@ from link.program.process import EXIT_LINK, EXIT_OK, Interrupted, OneLineParser,
 from link.wire.signing import write_key
 from link.wire.transport import free_port
 from plant_sim import config as vehicle_config
+from plant_sim.firmware.flavor import FLAVORS, FlavorName
 from plant_sim.firmware.vehicle import Mode
 
 STOP_GRACE_S = 5.0  # wall s a child has to finish its recordings after SIGTERM
@@ -41,6 +42,10 @@ LAUNCHER_SET = frozenset({"vehicle.duration", "vehicle.until_disarmed"})
 VEHICLE = vehicle_config.OPTIONS.without(LAUNCHER_SET)
 AUTOPILOT = autopilot_config.OPTIONS
 BOTH = Options(*VEHICLE.sections, *AUTOPILOT.sections, without=LAUNCHER_SET)
+# The profile a flavor's vehicle is driven with unless --actuator says another it takes
+# (docs/vehicle.md): PX4 DO_SET_ACTUATOR, ArduPilot DO_SET_SERVO (rc-override on request).
+DEFAULT_PROFILE = {FlavorName.GENERIC: Profile.TARGET, FlavorName.PX4: Profile.DO_SET_ACTUATOR,
+                   FlavorName.ARDUPILOT: Profile.DO_SET_SERVO}
 
 
 def parser() -> argparse.ArgumentParser:
@@ -72,6 +77,8 @@ def plan(args: argparse.Namespace) -> Plan:
     mine = {s.name for s in VEHICLE.sections}
     sim = {k: v for k, v in tables.items() if k in mine}
     ap = {k: v for k, v in tables.items() if k in {s.name for s in AUTOPILOT.sections}}
+    flavor = vehicle_config.Settings.from_tables(sim).vehicle.flavor
+    ap = with_profile(ap, flavor)
     autopilot = autopilot_config.Settings.from_tables(ap)
     autopilot.core()  # the laws check their gains (SPR, positive) when built
     # Lockstep: the vehicle's time is the run's, so it stops at the same duration. Real time:
@@ -83,9 +90,27 @@ def plan(args: argparse.Namespace) -> Plan:
     if lockstep and not profile.stamped:
         raise OptionError(f"lockstep needs a time-stamped rudder command (each step's answers its state), "
                           f"which --actuator {profile} has not; use --mode realtime or --actuator target")
+    refuse_mismatch(profile, flavor)
     vehicle_table.update({"duration": autopilot.loop.duration} if lockstep else {"until_disarmed": True})
     sim = {**sim, "vehicle": vehicle_table}
     return Plan(sim, ap, vehicle_config.Settings.from_tables(sim), autopilot)
+
+
+def with_profile(ap: dict[str, Table], flavor: FlavorName) -> dict[str, Table]:
+    """The autopilot's tables with the flavor's actuator profile, unless one is given."""
+    section = dict(ap.get("actuator", {}))
+    if section.get("actuator") is not None:
+        return ap
+    section["actuator"] = DEFAULT_PROFILE[flavor].value
+    return {**ap, "actuator": section}
+
+
+def refuse_mismatch(profile: Profile, flavor: FlavorName) -> None:
+    """A profile the flavor's vehicle does not take: its commands would all be ignored."""
+    taken = sorted(path.value for path in FLAVORS[flavor].paths)
+    if profile.value not in taken:
+        raise OptionError(f"--actuator {profile}: a --flavor {flavor} vehicle does not take it; it takes "
+                          f"{' or '.join(taken)} (the default for it: {DEFAULT_PROFILE[flavor]})")
 
 
 def commands(args: argparse.Namespace, p: Plan, run_dir: Path, port: int) -> tuple[list[str], list[str]]:

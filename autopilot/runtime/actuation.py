@@ -28,7 +28,7 @@ import math
 from dataclasses import dataclass, field
 
 from link.config.options import OptionError, opt
-from link.description.rudders import WIRE_FULL_SCALE_RAD
+from link.description.rudders import WIRE_FULL_SCALE_RAD, Rudders
 from link.wire import messages as m
 
 FLOAT32_RESOLUTION = 2.0**-24  # relative: the normalized value's float32 step near 1
@@ -134,6 +134,7 @@ class Actuation:
     target_system: int = 1  # the vehicle found: the loop sets its ids (autopilot.runtime.loop)
     target_component: int = 1
     cfg: ActuatorConfig = field(default_factory=ActuatorConfig)
+    rudders: Rudders | None = None  # the vehicle's rudders (limit, rate, lag), to tell if they follow
 
     def command(self, stamp_us: int, alpha_s: float, alpha_b: float) -> m.ActuatorTarget:
         """SET_ACTUATOR_CONTROL_TARGET (profile `target`)."""

@@ -28,6 +28,7 @@ from autopilot.control.core import AutopilotCore, to_model
 from autopilot.recording.recorder import Recorder
 from autopilot.runtime import preflight
 from autopilot.runtime.actuation import Actuation
+from autopilot.runtime.authority_watch import AuthorityWatch
 from autopilot.runtime.intake import Intake, Poll, State
 from autopilot.runtime.loop_config import LoopConfig
 from autopilot.runtime.session import Session
@@ -63,6 +64,7 @@ class Interruptions:
     resyncs: int = 0
     restarts: int = 0
     rearms: int = 0
+    reengages: int = 0  # modes asked for again (--rearm) after the vehicle left ours
     rearm_reason: str | None = None  # set: arm again at the loop's next turn, for this reason
 
 
@@ -82,6 +84,7 @@ class ControlLoop:
         self._deferred: tuple[Poll, float] | None = None  # a state received while arming
         self.t = 0.0  # run time of the last state controlled on
         self.interruptions = Interruptions()
+        self.authority = AuthorityWatch(actuation, actuation.rudders)  # mode and rudders still ours
         self.vehicle_counts: dict[str, int] = {}
 
     @property
@@ -127,6 +130,7 @@ class ControlLoop:
     def set_armed(self, arm: bool) -> bool:
         if not arm:
             self.supervisor.released()
+            self.authority.released()
         accepted = self.session.arm(arm)
         if arm and accepted:
             self.supervisor.armed(self.clock.now())
@@ -134,6 +138,7 @@ class ControlLoop:
 
     def engage(self) -> None:
         name = self.session.engage(self._send_neutral)
+        self.authority.engaged(self.session.vehicle_autopilot, self.clock.now())
         if name is not None:
             self.recorder.event(self.t, f"mode {name}")
 
@@ -185,8 +190,12 @@ class ControlLoop:
     def _on_other(self, msg: m.Message) -> None:
         if isinstance(msg, m.ActuatorOutputs):
             self._on_outputs(msg)
+            self.authority.outputs(msg, self.clock.now())
+        elif isinstance(msg, m.ServoOutputRaw):
+            self.authority.outputs(msg, self.clock.now())
         elif isinstance(msg, m.CommandAck):
             self.session.acked(msg)
+            self.authority.ack(msg, self.clock.now())
         elif isinstance(msg, m.StatusText):
             level = "WARN" if msg.severity <= m.MAV_SEVERITY_WARNING else "INFO"
             text = printable(msg.text)  # the vehicle's bytes never reach a terminal as control codes
@@ -194,6 +203,7 @@ class ControlLoop:
             log.info("vehicle says: %s", text)
         elif isinstance(msg, m.Heartbeat):
             self.supervisor.heartbeat(msg.armed, self.clock.now())
+            self.authority.heartbeat(msg, self.clock.now())
         elif isinstance(msg, m.SysStatus):
             self._on_sys_status(msg)
 
@@ -210,6 +220,7 @@ class ControlLoop:
         self._last_command = None
         self.core.resync(self.timebase.period / self.T)
         self.supervisor.disarmed_at = None  # a rebooted vehicle is disarmed: the restart explains it
+        self.authority.released()  # and back in its boot mode: asked for again once re-armed
         self.interruptions.rearm_reason = "the restarted vehicle"
 
     def _on_outputs(self, msg: m.ActuatorOutputs) -> None:
@@ -248,6 +259,7 @@ class ControlLoop:
                 log.warning("non-finite controller output at run time %.3f s; sending neutral", t)
             alpha_s = alpha_b = 0.0
         self._last_command = self.act.messages(state.stamp_us, alpha_s, alpha_b)
+        self.authority.sent(state.stamp_us, alpha_s, alpha_b)
         self._send_all(self._last_command)
         self.recorder.step(meas, north, (alpha_s, alpha_b), self.core.last,
                            self.core.controller.terms(), arrived, self.clock.now(), self._link_figures)
@@ -259,6 +271,7 @@ class ControlLoop:
     def _send_neutral(self) -> None:
         """Neutral rudders, stamped with the last state controlled on (the profile's messages)."""
         self._send_all(self.act.messages(max(self.intake.last_us, 0), 0.0, 0.0))
+        self.authority.sent(max(self.intake.last_us, 0), 0.0, 0.0)
 
     def _link_figures(self) -> dict[str, float]:
         """For the recording's once-a-second link health (asked only then)."""
@@ -294,6 +307,23 @@ class ControlLoop:
         self.interruptions.rearms += 1
         self.interruptions.rearm_reason = "the vehicle disarmed by another"
 
+    def _check_authority(self, now: float) -> None:
+        """A mode not asked for, or rudders not taken: said, and the run ends (exit 3); a mode
+        is asked for again once with --rearm."""
+        loss = self.authority.due(now, self.intake.candidate is not None)
+        if loss is None:
+            return
+        text = f"at run time {self.t:.3f} s {loss.text}"
+        self.recorder.event(self.t, text, "WARN")
+        if not (loss.mode and self.cfg.rearm and not self.interruptions.reengages):
+            hint = " (--rearm asks for the mode again once)" if loss.mode and not self.cfg.rearm else ""
+            raise ControlLostError(f"{text}; ending the run{hint}")  # its one line: the error's
+        log.warning(text)
+        self.interruptions.reengages += 1
+        self.engage()
+        self._answer_deferred()
+        self.recorder.event(self.t, "mode asked for again")
+
     def _rearm(self) -> None:
         reason, self.interruptions.rearm_reason = self.interruptions.rearm_reason, None
         if not self.set_armed(True):
@@ -319,6 +349,7 @@ class ControlLoop:
             now = self.clock.now()
             self._check_silence(now)
             self._check_disarm(now)
+            self._check_authority(now)
             if self.interruptions.rearm_reason is not None:
                 self._rearm()
             self.session.send_heartbeat(now)
@@ -344,4 +375,5 @@ class ControlLoop:
                 "hold_latency_s": [round(x, 6) for x in sup.hold_latencies],
                 "hold_timeout_s": self.cfg.hold_timeout, "resyncs": self.interruptions.resyncs,
                 "vehicle_restarts": self.interruptions.restarts, "rearms": self.interruptions.rearms,
+                "reengages": self.interruptions.reengages, "control": self.authority.summary(),
                 "vehicle_reported": self.vehicle_counts}
