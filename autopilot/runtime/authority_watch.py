@@ -291,7 +291,7 @@ def describe(autopilot: int, custom_mode: int) -> str:
         main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> PX4_SUB_MODE_SHIFT) & 0xFF
         name = PX4_MAIN_MODES.get(main, f"main mode {main}") + (f" sub mode {sub}" if sub else "")
     elif autopilot == m.MAV_AUTOPILOT_ARDUPILOTMEGA:
-        name = ARDUSUB_MODES.get(custom_mode, "mode")
+        name = ARDUSUB_MODES.get(custom_mode, "an unknown mode")
     else:
         return f"custom_mode {custom_mode}"
     return f"{name} (custom_mode {custom_mode})"
