@@ -46,7 +46,10 @@ class Arith:
     clip: Callable[[Any, Any, Any], Any]  # clip(x, lo, hi); lo, hi may be +/-inf
     away: Callable[[Any, float], Any]  # away(x, floor): x, or +/-floor where |x| < floor
     unset_or: Callable[[Any, Any, Any], Any]  # unset_or(x, fresh, updated): fresh where x is NaN
+    asin: Callable[[Any], Any]
+    atan: Callable[[Any], Any]
+    sqrt: Callable[[Any], Any]
 
 
-FLOATS = Arith(math.cos, math.sin, _clip_float, _away_float, _unset_or_float)
-ARRAYS = Arith(np.cos, np.sin, _clip_array, _away_array, _unset_or_array)
+FLOATS = Arith(math.cos, math.sin, _clip_float, _away_float, _unset_or_float, math.asin, math.atan, math.sqrt)
+ARRAYS = Arith(np.cos, np.sin, _clip_array, _away_array, _unset_or_array, np.arcsin, np.arctan, np.sqrt)

@@ -6,7 +6,8 @@ PLAN: {"target": [host, port], "datagrams": [hex, ...], "interval": s between da
 "listen": s to keep listening after the last one, "hello": hex sent first (optional),
 "ports": how many sockets (ports) of its own it sends from in turn (default 1)}.
 Prints one JSON line: {"sent": n, "received": {message type: count}, "acks": [[command,
-result], ...], "bytes_in": n, "bytes_by_type": {message type: bytes}}. The tests build the
+result], ...], "acks_to": [[command, result, target system], ...], "bytes_in": n,
+"bytes_by_type": {message type: bytes}}. The tests build the
 datagrams (pymavlink, in the test process); this process only puts them on the wire from its
 own sockets and ports, the way a second ground station or an attacker on the network would.
 """
@@ -35,6 +36,7 @@ def main(plan_path: str) -> int:
     parser.robust_parsing = True
     received: Counter[str] = Counter()
     acks: list[list[int]] = []
+    acks_to: list[list[int]] = []  # with the system id each answers
     by_type: Counter[str] = Counter()
     bytes_in = 0
     socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(int(plan.get("ports", 1)))]
@@ -59,6 +61,7 @@ def main(plan_path: str) -> int:
                         by_type[msg.get_type()] += len(msg.get_msgbuf())
                         if msg.get_type() == "COMMAND_ACK":
                             acks.append([msg.command, msg.result])
+                            acks_to.append([msg.command, msg.result, msg.target_system])
                     parser.buf, parser.buf_index, parser.expected_length = bytearray(), 0, 8
 
     sent = 0
@@ -73,8 +76,8 @@ def main(plan_path: str) -> int:
             pass
         drain(time.monotonic() + interval)
     drain(time.monotonic() + float(plan.get("listen", 0.2)))
-    print(json.dumps({"sent": sent, "received": dict(received), "acks": acks, "bytes_in": bytes_in,
-                      "bytes_by_type": dict(by_type)}))
+    print(json.dumps({"sent": sent, "received": dict(received), "acks": acks, "acks_to": acks_to,
+                      "bytes_in": bytes_in, "bytes_by_type": dict(by_type)}))
     return 0
 
 

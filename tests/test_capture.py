@@ -40,7 +40,7 @@ def _start(y=2.0, psi_deg=0.0, v=0.0, r=0.0, t=0.0) -> c.Start:
     return c.Start(t, y, math.sin(psi) + v * math.cos(psi), psi, r)
 
 
-@pytest.mark.parametrize("start", [_start(), _start(0.0, 5.0), _start(-0.5, 25.0, v=0.05, r=0.02, t=3.0)])
+@pytest.mark.parametrize("start", [_start(), _start(0.0, 5.0), _start(5.0, -30.0, v=0.02, r=0.01, t=1.0)])
 def test_a_capture_starts_at_the_vehicle_and_ends_on_the_path(start):
     ref = c.plan(FLYABLE_REFERENCE, start, AUTHORITY)
     s = ref(start.t)
@@ -65,7 +65,7 @@ def test_the_capture_asks_no_more_than_the_fraction_of_the_rudders(start):
     assert angle <= 0.6 and rate <= 0.6
     T, Tq = ref.y.T, ref.psi.T
     half = c._with_times(INSIDE_REFERENCE, ref.y, ref.psi, 0.5 * T, 0.5 * ref.y.T1, Tq, 1.0)
-    assert not (c._in_chart(half) and AUTHORITY.admits(half, start.t, half.end - start.t + c.TAIL))
+    assert not AUTHORITY.admits(half, start.t, half.end - start.t + c.TAIL)
 
 
 def test_a_start_off_the_chart_is_refused_in_one_line():

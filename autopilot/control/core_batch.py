@@ -23,6 +23,7 @@ from autopilot.controllers.batch_laws import (
     saturate,
 )
 from autopilot.controllers.feedback_linearization import FeedbackLinearization
+from autopilot.guidance import capture
 from link.arith import ARRAYS
 
 
@@ -73,6 +74,10 @@ class CoreBatch:
         if any(c.reference != first.reference or c.dt_nominal != first.dt_nominal for c in cores):
             raise ValueError("the cores of a batch need one reference and one nominal period")
         self.reference, self.dt_first = first.reference, first.dt_nominal
+        if any((c.authority is None) != (first.authority is None) for c in cores):
+            raise ValueError("the cores of a batch need a capture all or none")
+        self.path = first.path
+        self.authorities = None if first.authority is None else [c.authority for c in cores]  # each its model
         self.limit = np.array([math.inf if c.full_scale is None else c.full_scale for c in cores])
         estimators = [c.estimator for c in cores]
         if any((e is None) != (estimators[0] is None) for e in estimators):
@@ -88,10 +93,14 @@ class CoreBatch:
     def step(self, t: float, y: np.ndarray, psi: np.ndarray, v: np.ndarray, r: np.ndarray,
              ydot: np.ndarray) -> tuple[np.ndarray, ...]:
         """One period: (alpha_s, alpha_b, e_y, e_psi) per vehicle, the commands saturated."""
-        ref = self.reference(t)
         dt = self.dt_first if self._t_prev is None else t - self._t_prev
         self._t_prev = t
         psi = unwrap_yaw(psi, self._psi_prev)
+        if self._psi_prev is None and self.authorities is not None:  # each start captured, as AutopilotCore
+            starts = (capture.Start(t, *s) for s in zip(y, ydot, psi, r, strict=True))
+            pairs = zip(starts, self.authorities, strict=True)
+            self.reference = capture.stacked([capture.plan(self.path, start, a) for start, a in pairs])
+        ref = self.reference(t)
         self._psi_prev = psi
         ydd = self._nan if self._ydd is None else self._ydd.update(ydot, dt)
         psidd = self._nan if self._psidd is None else self._psidd.update(r, dt)

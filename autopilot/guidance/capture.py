@@ -25,35 +25,36 @@ it is refused with one line (a planned turn onto the leg is the next step of iss
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
 
-from autopilot.guidance.demand import demand
-from autopilot.guidance.reference import Reference, ReferenceError, ReferenceSample
+import numpy as np
 
-__all__ = ["Authority", "CaptureReference", "Quintic", "ReferenceSample", "Start", "plan"]
+from autopilot.guidance.demand import demand_of
+from autopilot.guidance.reference import Path, ReferenceError, ReferenceSample
+from link.arith import ARRAYS, FLOATS, Arith
 from link.description.coefficients import Coefficients
 
+__all__ = ["Authority", "CaptureReference", "Quintic", "ReferenceSample", "Start", "plan", "stacked"]
+
 PSI_MARGIN = 0.35  # rad: the capture keeps |psi_c| <= pi/2 - this (cos psi >= 0.34)
-T_MIN = 1.0  # model s: the shortest capture tried
+T_MIN = 2.0  # model s: the shortest capture tried
 T_MAX = 512.0  # model s: beyond, the start is out of reach inside the authority
 TAIL = 2.0  # model s of the path after the capture that the demand is also judged on
 DEMAND_DT = 0.01  # model s between the samples of the demand, at most
 DEMAND_SAMPLES = 2000  # samples of the demand, at most (a long capture's features are long too)
 
 
-def _h0(tau: float) -> tuple[float, float, float, float]:
-    """h0 = 1 - 10 tau^3 + 15 tau^4 - 6 tau^5 and its three derivatives in tau (0 past 1)."""
-    if tau >= 1.0:
-        return 0.0, 0.0, 0.0, 0.0
+def _h0(tau: Any) -> tuple[Any, Any, Any, Any]:
+    """h0 = 1 - 10 tau^3 + 15 tau^4 - 6 tau^5 and its three derivatives in tau, for tau in [0, 1]."""
     t2 = tau * tau
     return (1.0 - t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2), -t2 * (30.0 - 60.0 * tau + 30.0 * t2),
             -tau * (60.0 - 180.0 * tau + 120.0 * t2), -(60.0 - 360.0 * tau + 360.0 * t2))
 
 
-def _h1(tau: float) -> tuple[float, float, float, float]:
-    """h1 = tau - 6 tau^3 + 8 tau^4 - 3 tau^5 and its three derivatives in tau (0 past 1)."""
-    if tau >= 1.0:
-        return 0.0, 0.0, 0.0, 0.0
+def _h1(tau: Any) -> tuple[Any, Any, Any, Any]:
+    """h1 = tau - 6 tau^3 + 8 tau^4 - 3 tau^5 and its three derivatives in tau, for tau in [0, 1]."""
     t2 = tau * tau
     return (tau - t2 * tau * (6.0 - 8.0 * tau + 3.0 * t2), 1.0 - t2 * (18.0 - 32.0 * tau + 15.0 * t2),
             -tau * (36.0 - 96.0 * tau + 60.0 * t2), -(36.0 - 192.0 * tau + 180.0 * t2))
@@ -63,7 +64,7 @@ def _h1(tau: float) -> tuple[float, float, float, float]:
 class Quintic:
     """An offset from (e0, e1, 0) at t0 to (0, 0, 0): e0 h0((t - t0) / T) + e1 T1 h1((t - t0) / T1).
     The rate error has its own time T1 <= T: taken up over T, its excursion e1 T max h1 would
-    grow with the capture's length. Value and three derivatives."""
+    grow with the capture's length. Value and three derivatives, of a float t or an array."""
 
     t0: float
     T: float  # model s: the error's
@@ -71,52 +72,59 @@ class Quintic:
     e1: float  # per model s
     T1: float  # model s: the rate error's
 
-    def at(self, t: float) -> tuple[float, float, float, float]:
+    def at(self, t: Any, ops: Arith = FLOATS) -> tuple[Any, Any, Any, Any]:
         T, T1 = self.T, self.T1
-        a, b = _h0((t - self.t0) / T), _h1((t - self.t0) / T1)
-        e0, e1 = self.e0, self.e1 * T1
+        tau, tau1 = (t - self.t0) / T, (t - self.t0) / T1
+        # each term is 0 past its end (with its jerk, which h0, h1 leave nonzero at 1)
+        a, b = _h0(ops.clip(tau, 0.0, 1.0)), _h1(ops.clip(tau1, 0.0, 1.0))
+        e0, e1 = self.e0 * (tau < 1.0), self.e1 * T1 * (tau1 < 1.0)
         return (e0 * a[0] + e1 * b[0], e0 * a[1] / T + e1 * b[1] / T1,
                 e0 * a[2] / T**2 + e1 * b[2] / T1**2, e0 * a[3] / T**3 + e1 * b[3] / T1**3)
 
 
-def _course(ydot: float, ydd: float, yddd: float, u: float) -> tuple[float, float, float]:
+def _course(ydot: Any, ydd: Any, yddd: Any, u: float, ops: Arith = FLOATS) -> tuple[Any, Any, Any]:
     """asin(ydot / u), the heading that moves across at ydot without sway, and its first two
     time derivatives (|ydot| < u: a start off the chart is refused before)."""
     g, g1, g2 = ydot / u, ydd / u, yddd / u
-    c2 = max(1.0 - g * g, 1e-12)
-    c = math.sqrt(c2)
-    return math.asin(max(-1.0, min(1.0, g))), g1 / c, g2 / c + g * g1 * g1 / (c2 * c)
-
-
-JERK_H = 1e-4  # model s: the step of the path's third derivative by central differences
+    c2 = ops.clip(1.0 - g * g, 1e-12, 1.0)
+    c = ops.sqrt(c2)
+    return ops.asin(ops.clip(g, -1.0, 1.0)), g1 / c, g2 / c + g * g1 * g1 / (c2 * c)
 
 
 @dataclass(frozen=True, slots=True)
 class CaptureReference:
     """`path`, with the sway offset `y` and the heading offset `psi` (see the module's doc)."""
 
-    path: Reference
+    path: Path
     y: Quintic
     psi: Quintic
     u: float = 1.0  # model units: the speed the course angle is taken at
+    end: float = field(init=False)  # run time from which this is the path itself
+    _ops: Arith = field(init=False, repr=False, compare=False)  # ARRAYS for a stack of captures
 
-    @property
-    def end(self) -> float:
-        """Run time from which this is the path itself."""
-        return max(self.y.t0 + self.y.T, self.psi.t0 + self.psi.T)
+    def __post_init__(self) -> None:
+        stacked = isinstance(self.y.T, np.ndarray)
+        object.__setattr__(self, "end", float(np.max([self.y.t0 + self.y.T, self.psi.t0 + self.psi.T])))
+        object.__setattr__(self, "_ops", ARRAYS if stacked else FLOATS)
 
     def __call__(self, t: float) -> ReferenceSample:
-        s = self.path(t)
         if t >= self.end:
-            return s
-        oy, oy1, oy2, oy3 = self.y.at(t)
-        op, op1, op2, _ = self.psi.at(t)
-        path = self.path  # the path's jerk, which no ReferenceSample carries
-        yddd = (path(t + JERK_H).ydd_d - path(t - JERK_H).ydd_d) / (2.0 * JERK_H)
-        a, a1, a2 = _course(s.ydot_d + oy1, s.ydd_d + oy2, yddd + oy3, self.u)
-        b, b1, b2 = _course(s.ydot_d, s.ydd_d, yddd, self.u)
-        return ReferenceSample(s.y_d + oy, s.ydot_d + oy1, s.ydd_d + oy2, s.psi_d + a - b + op,
-                               s.psidot_d + a1 - b1 + op1, s.psidd_d + a2 - b2 + op2)
+            return self.path(t)
+        return ReferenceSample(*self._offset(t, self.path.fields(t, FLOATS), self._ops))
+
+    def samples(self, ts: np.ndarray) -> np.ndarray:
+        """Rows of ReferenceSample fields at the times `ts` (the demand's input)."""
+        return np.column_stack(self._offset(ts, self.path.fields(ts, ARRAYS), ARRAYS))
+
+    def _offset(self, t: Any, s: tuple[Any, ...], ops: Arith) -> tuple[Any, ...]:
+        """The capture's sample from the path's fields `s` (Path.fields) at `t`."""
+        y_d, ydot_d, ydd_d, psi_d, psidot_d, psidd_d, yddd = s
+        oy, oy1, oy2, oy3 = self.y.at(t, ops)
+        op, op1, op2, _ = self.psi.at(t, ops)
+        a, a1, a2 = _course(ydot_d + oy1, ydd_d + oy2, yddd + oy3, self.u, ops)
+        b, b1, b2 = _course(ydot_d, ydd_d, yddd, self.u, ops)
+        return (y_d + oy, ydot_d + oy1, ydd_d + oy2, psi_d + a - b + op,
+                psidot_d + a1 - b1 + op1, psidd_d + a2 - b2 + op2)
 
 
 @dataclass(frozen=True, slots=True)
@@ -130,11 +138,13 @@ class Authority:
     fraction: float = 0.6
     u: float = 1.0
 
-    def admits(self, reference: Reference, start: float, duration: float) -> bool:
+    def admits(self, reference: CaptureReference, start: float, duration: float) -> bool:
+        """Its demand over [start, start + duration) is inside, and its heading on the chart."""
         dt = max(DEMAND_DT, duration / DEMAND_SAMPLES)
-        d = demand(reference, self.plant, duration, u=self.u, dt=dt, start=start)
+        ts = start + dt * np.arange(round(duration / dt))
+        d = demand_of(reference.samples(ts), self.plant, dt, u=self.u)
         angle, rate = d.fraction(self.limit, self.rate_limit or math.inf)
-        return angle <= self.fraction and rate <= self.fraction
+        return angle <= self.fraction and rate <= self.fraction and d.heading <= math.pi / 2 - PSI_MARGIN
 
 
 @dataclass(frozen=True, slots=True)
@@ -149,7 +159,7 @@ class Start:
     r: float
 
 
-def offsets(path: Reference, start: Start, u: float = 1.0) -> tuple[Quintic, Quintic]:
+def offsets(path: Path, start: Start, u: float = 1.0) -> tuple[Quintic, Quintic]:
     """The capture's offsets at T = 1 from `start`: the sway error and its rate; the heading
     error and yaw-rate error left once the sway offset's course change is counted."""
     y0 = Quintic(start.t, 1.0, 0.0, 0.0, 1.0)
@@ -159,17 +169,10 @@ def offsets(path: Reference, start: Start, u: float = 1.0) -> tuple[Quintic, Qui
     return qy, Quintic(start.t, 1.0, start.psi - turned.psi_d, start.r - turned.psidot_d, 1.0)
 
 
-def _with_times(path: Reference, qy: Quintic, qp: Quintic, T: float, T1: float, Tq: float,
+def _with_times(path: Path, qy: Quintic, qp: Quintic, T: float, T1: float, Tq: float,
                 u: float) -> CaptureReference:
     return CaptureReference(path, Quintic(qy.t0, T, qy.e0, qy.e1, T1),
                             Quintic(qp.t0, Tq, qp.e0, qp.e1, Tq), u)
-
-
-def _in_chart(ref: CaptureReference, step: float = 0.05) -> bool:
-    bound = math.pi / 2 - PSI_MARGIN
-    end = ref.end
-    n = max(1, math.ceil((end - ref.y.t0) / step))
-    return all(abs(ref(ref.y.t0 + k * step).psi_d) <= bound for k in range(n + 1))
 
 
 RATE_SHARES = (1.0, 0.5, 0.25)  # T1 / T tried for the sway rate, in this order, at each T
@@ -185,7 +188,7 @@ def _doubling(admit, what: str) -> tuple[float, CaptureReference]:
     return T, ref
 
 
-def plan(path: Reference, start: Start, authority: Authority) -> CaptureReference:
+def plan(path: Path, start: Start, authority: Authority) -> CaptureReference:
     """The shortest capture of `start` inside `authority`. First the heading's offset alone
     (the start's sway and yaw rate: cheap to remove, and costly to keep), over the shortest
     Tq; then the sway error with it, over the shortest T (each share of T tried for its rate),
@@ -199,7 +202,7 @@ def plan(path: Reference, start: Start, authority: Authority) -> CaptureReferenc
     u, still = authority.u, Quintic(start.t, 1.0, 0.0, 0.0, 1.0)
 
     def admitted(ref: CaptureReference) -> CaptureReference | None:
-        return ref if _in_chart(ref) and authority.admits(ref, start.t, ref.end - start.t + TAIL) else None
+        return ref if authority.admits(ref, start.t, ref.end - start.t + TAIL) else None
 
     Tq, _ = _doubling(lambda T: admitted(_with_times(path, still, qp, 1.0, 1.0, T, u)), what)
 
@@ -217,3 +220,16 @@ def plan(path: Reference, start: Start, authority: Authority) -> CaptureReferenc
         else:
             low = mid
     return ref
+
+
+def stacked(captures: Sequence[CaptureReference]) -> CaptureReference:
+    """One capture whose offsets are arrays, element k being `captures[k]`'s: what the batched
+    engines follow (autopilot.control.core_batch). All begin at one time, on one path."""
+    first = captures[0]
+
+    def stack(qs: list[Quintic]) -> Quintic:
+        arrays = (np.array([getattr(q, name) for q in qs]) for name in ("T", "e0", "e1", "T1"))
+        return Quintic(qs[0].t0, *arrays)
+
+    y, psi = stack([c.y for c in captures]), stack([c.psi for c in captures])
+    return CaptureReference(first.path, y, psi, first.u)

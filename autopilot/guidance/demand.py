@@ -28,6 +28,7 @@ class Demand:
 
     angle: tuple[float, float]
     rate: tuple[float, float]
+    heading: float = 0.0  # peak |psi_d| (rad): the sway inverse is singular at pi/2
 
     def fraction(self, limit: float, rate_limit: float) -> tuple[float, float]:
         """(angle, rate) of the busier rudder as fractions of the rudders' limits."""
@@ -38,12 +39,19 @@ def demand(reference: Reference, plant: Coefficients, duration: float, u: float 
            dt: float = 1e-3, start: float = 0.0) -> Demand:
     """The plant's inverse along `reference` over [start, start + duration) (s), with an east
     current vc_e (m/s)."""
-    b_inv, a = np.linalg.inv(plant.B()), plant.A()
     x = np.array([reference(start + k * dt) for k in range(round(duration / dt))])  # ReferenceSample rows
+    return demand_of(x, plant, dt, u, vc_e)
+
+
+def demand_of(x: np.ndarray, plant: Coefficients, dt: float, u: float = 1.0, vc_e: float = 0.0) -> Demand:
+    """The plant's inverse along samples `x` of a reference, ReferenceSample fields as columns,
+    `dt` (s) apart."""
+    b_inv, a = np.linalg.inv(plant.B()), plant.A()
     ydot, ydd, psi, r, rdot = x[:, 1], x[:, 2], x[:, 3], x[:, 4], x[:, 5]
     c, sn = np.cos(psi), np.sin(psi)
     v = (ydot - vc_e - u * sn) / c
     vdot = (ydd - u * r * c + v * r * sn) / c
     alpha = (b_inv @ (np.stack([vdot, rdot]) - u * (a @ np.stack([v, r])))).T / (u * u)
     peak, rate = np.max(np.abs(alpha), axis=0), np.max(np.abs(np.diff(alpha, axis=0)), axis=0) / dt
-    return Demand((float(peak[0]), float(peak[1])), (float(rate[0]), float(rate[1])))
+    return Demand((float(peak[0]), float(peak[1])), (float(rate[0]), float(rate[1])),
+                  float(np.max(np.abs(psi))))

@@ -5,7 +5,9 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
-from typing import NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol
+
+from link.arith import FLOATS, Arith
 
 
 class ReferenceError(ValueError):
@@ -28,6 +30,15 @@ class ReferenceSample(NamedTuple):
 
 class Reference(Protocol):
     def __call__(self, t: float) -> ReferenceSample: ...
+
+
+class Path(Reference, Protocol):
+    """A reference that also gives its samples over an array of times, and the third
+    derivative of y_d (what a capture of it needs: autopilot.guidance.capture)."""
+
+    def fields(self, t: Any, ops: Arith) -> tuple[Any, ...]:
+        """ReferenceSample's fields, then d3 y_d / dt3, of a float t (FLOATS) or an array (ARRAYS)."""
+        ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,13 +66,15 @@ class SineReference:
             )
 
     def __call__(self, t: float) -> ReferenceSample:
+        # positional, in field order: once a step, and keywords make it nearly twice as slow
+        return ReferenceSample(*self.fields(t, FLOATS)[:6])
+
+    def fields(self, t: Any, ops: Arith) -> tuple[Any, ...]:
         a_y, w_y, a_psi, w_psi = self.a_y, self.w_y, self.a_psi, self.w_psi
-        sy, cy = math.sin(w_y * t), math.cos(w_y * t)
-        sp, cp = math.sin(w_psi * t), math.cos(w_psi * t)
-        # positional, in field order (y_d, ydot_d, ydd_d, psi_d, psidot_d, psidd_d): once a step,
-        # and keywords make the construction nearly twice as slow
-        return ReferenceSample(a_y * sy, a_y * w_y * cy, -a_y * w_y**2 * sy,
-                               a_psi * sp, a_psi * w_psi * cp, -a_psi * w_psi**2 * sp)
+        sy, cy, sp, cp = ops.sin(w_y * t), ops.cos(w_y * t), ops.sin(w_psi * t), ops.cos(w_psi * t)
+        # y_d, ydot_d, ydd_d, psi_d, psidot_d, psidd_d, then the jerk of y_d
+        return (a_y * sy, a_y * w_y * cy, -a_y * w_y**2 * sy, a_psi * sp, a_psi * w_psi * cp,
+                -a_psi * w_psi**2 * sp, -a_y * w_y**3 * cy)
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,13 +97,16 @@ class AlignedSineReference:
             raise ReferenceError(f"cruise speed u must be positive, got {self.u}")
 
     def __call__(self, t: float) -> ReferenceSample:
+        return ReferenceSample(*self.fields(t, FLOATS)[:6])
+
+    def fields(self, t: Any, ops: Arith) -> tuple[Any, ...]:
         a, w, u = self.a_y, self.w_y, self.u
-        s, c = math.sin(w * t), math.cos(w * t)
+        s, c = ops.sin(w * t), ops.cos(w * t)
         g, g1, g2 = a * w * c / u, -a * w * w * s / u, -a * w**3 * c / u  # g = ydot_d / u
         k = 1.0 + g * g
-        # y_d, ydot_d, ydd_d, psi_d, psidot_d, psidd_d (positional, as in SineReference)
-        return ReferenceSample(a * s, a * w * c, -a * w * w * s,
-                               math.atan(g), g1 / k, g2 / k - 2.0 * g * g1 * g1 / (k * k))
+        # y_d, ydot_d, ydd_d, psi_d, psidot_d, psidd_d, then the jerk of y_d
+        return (a * s, a * w * c, -a * w * w * s, ops.atan(g), g1 / k, g2 / k - 2.0 * g * g1 * g1 / (k * k),
+                u * g2)
 
 
 PAPER_REFERENCE = SineReference()
@@ -110,6 +126,6 @@ class ReferenceName(enum.StrEnum):
     INSIDE = "inside"  # well inside their authority: y_d = 0.5 sin 0.4t, heading along the path
 
 
-REFERENCES: dict[ReferenceName, Reference] = {ReferenceName.PAPER: PAPER_REFERENCE,
+REFERENCES: dict[ReferenceName, Path] = {ReferenceName.PAPER: PAPER_REFERENCE,
                                               ReferenceName.FLYABLE: FLYABLE_REFERENCE,
                                               ReferenceName.INSIDE: INSIDE_REFERENCE}
