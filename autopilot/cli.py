@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -18,8 +17,9 @@ from autopilot.runtime import preflight
 from autopilot.runtime.loop import ControlLoop
 from link.description.scenarios import add_preset_arguments, layered
 from link.program.clock import WALL
+from link.program.files import MAX_INPUT_BYTES, check_output, read_json
 from link.program.process import EXIT_OK, ControlLostError, OneLineParser, Stop, run_main, settle_heap
-from link.wire.endpoint import Endpoint
+from link.wire.endpoint import Endpoint, own_id
 from link.wire.signing import add_signing_args, signing_from
 
 if TYPE_CHECKING:
@@ -35,10 +35,13 @@ def parser() -> argparse.ArgumentParser:
     g = p.add_argument_group("process")
     g.add_argument("--connect", default="udpin:0.0.0.0:14540",
                    help="pymavlink connection string (default: udpin:0.0.0.0:14540)")
-    g.add_argument("--system", type=int, default=1, help="our system id (default: 1)")
-    g.add_argument("--component", type=int, default=191,
+    g.add_argument("--system", type=own_id, default=1, help="our system id (default: 1)")
+    g.add_argument("--component", type=own_id, default=191,
                    help="our component id (default: 191, MAV_COMP_ID_ONBOARD_COMPUTER)")
-    g.add_argument("--run-dir", type=Path, default=None, help="default: logs/<date-time>")
+    g.add_argument("--run-dir", type=Path, default=None,
+                   help="default: logs/<date-time>; refused if it holds anything, unless --overwrite")
+    g.add_argument("--overwrite", action="store_true",
+                   help="replace an earlier run's files in --run-dir, and an existing --tlog")
     g.add_argument("--no-recording", action="store_true", help="no .rrd (summary and trace still written)")
     g.add_argument("--viewer", action="store_true", help="also stream to a spawned rerun viewer")
     g.add_argument("--viewer-url", default=None, help="also stream to a running viewer (gRPC URL)")
@@ -61,11 +64,11 @@ def settings_from(args: argparse.Namespace) -> Settings:
 
 def log_truth(tel: Telemetry, path: Path) -> None:
     """{"t": [...], "p_true/1": [...], ...}: drawn beside the estimates, nothing else."""
+    data = read_json(path, "--truth", MAX_INPUT_BYTES)  # a launcher's file, read as any user-given one
     try:
-        data = json.loads(path.read_text())
         times = [float(t) for t in data.pop("t")]
         series = {name: [float(x) for x in values] for name, values in data.items()}
-    except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
+    except (ValueError, KeyError, TypeError, AttributeError) as e:
         raise ValueError(f"cannot read --truth {path}: {e}") from None
     for i, t in enumerate(times):
         tel.scalars(t, {name: values[i] for name, values in series.items()})
@@ -115,6 +118,10 @@ def main(argv: list[str] | None = None) -> int:
         settings = settings_from(args)
         core = settings.core()
         run_dir = args.run_dir or default_run_dir()
+        if not args.dry_run:  # a dry run writes nothing
+            check_output(run_dir, args.overwrite)
+        if args.tlog is not None:
+            check_output(args.tlog, args.overwrite)
         settings.wait.apply()  # before the link opens: a refusal leaves nothing behind
         with Endpoint(args.connect, args.system, args.component, tlog=args.tlog, signing=signing_from(args),
                       faults=settings.faults, stop=stop, wait=settings.wait) as link:

@@ -48,7 +48,7 @@ from autopilot.runtime.loop import LoopConfig
 from link.config.options import OptionError, Options, Section, Table, build, opt
 from link.description.coefficients import PAPER, Coefficients, overridden
 from link.description.rudders import RUDDERS, Rudders
-from link.description.scale import SCALE, Scale
+from link.description.scale import DT_RANGE_MODEL_S, SCALE, Scale
 from link.wire.endpoint import WAIT, WaitConfig
 from link.wire.faults import FAULTS, FaultSpec, faults_from
 
@@ -89,6 +89,18 @@ FILTER_FORMS = {FilterFormName.E_PLUS_PHI_EDOT: FilterForm.E_PLUS_PHI_EDOT,
                 FilterFormName.EDOT_PLUS_PHI_E: FilterForm.EDOT_PLUS_PHI_E}
 
 
+# Stated bounds of the gains (docs/safety.md), far outside anything the laws are run at (the
+# paper's: lambda 5-15 1/s, phi 100 s, gamma 0.002) yet small enough that lambda^2 times an error
+# of the sanity bounds (link.wire.sanity), or gamma times the regressor, stays a finite float.
+# Nonpositive values are the laws' to refuse (by name, with the reason), not these.
+GAIN_LIMITS: dict[str, tuple[float, str]] = {
+    "lambda1": (1e4, "1/s"), "lambda2": (1e4, "1/s"), "phi": (1e4, "s"), "gamma": (1e6, ""),
+    "nominal_scale": (100.0, ""), "box_factor": (100.0, ""), "fuzzy_scale": (1e6, ""),
+    "singleton_ratio": (100.0, ""), "accel_tau": (1e3, "s"),
+}
+MIN_NOMINAL_SCALE = 0.01  # the controller's model a hundredth of the paper's, or more
+
+
 @dataclass(frozen=True, slots=True)
 class ControllerSettings:
     """Defaults are the paper's (each law holds its own: PAPER_LAMBDA, PAPER_LAMBDA1, ...)."""
@@ -126,6 +138,7 @@ class ControllerSettings:
                 raise ConfigError(f"unknown {what} {value!r}; choose from {choices}") from None
         if not (math.isfinite(self.nominal_scale) and self.nominal_scale > 0):
             raise ConfigError(f"nominal_scale must be positive, got {self.nominal_scale}")
+        self._check_bounds()
         for name in ("fuzzy_scale", "singleton_ratio"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > (1.0 if name == "singleton_ratio" else 0.0)):
@@ -133,6 +146,19 @@ class ControllerSettings:
                                   f"got {value}")
         if self.rules:
             self.rule_set()  # names every problem of a custom rule base now
+
+    def _check_bounds(self) -> None:
+        """Each gain at most its GAIN_LIMITS: the commands they make stay finite (a lambda of
+        1e300 squares to inf)."""
+        for name, (high, unit) in GAIN_LIMITS.items():
+            value = getattr(self, name)
+            if value is not None and value > high:
+                raise ConfigError(f"{name} must be at most {high:g}{' ' + unit if unit else ''}, got {value}")
+        if self.nominal_scale < MIN_NOMINAL_SCALE:
+            raise ConfigError(f"nominal_scale must be at least {MIN_NOMINAL_SCALE:g}, "
+                              f"got {self.nominal_scale}")
+        if not (math.isfinite(self.accel_tau) and self.accel_tau >= 0):
+            raise ConfigError(f"accel_tau must be >= 0, got {self.accel_tau}")
 
     def rule_set(self) -> FuzzyRules:
         """The fuzzy rule base: `rules` when given (one output label per input set), else by name."""
@@ -188,6 +214,9 @@ class RunConfig:
         object.__setattr__(self, "capture", CaptureMode(self.capture))
         if not (math.isfinite(self.dt) and self.dt > 0):
             raise OptionError(f"--dt must be positive, got {self.dt}")
+        low, high = DT_RANGE_MODEL_S
+        if not low <= self.dt <= high:
+            raise OptionError(f"--dt must be within [{low:g}, {high:g}] model s, got {self.dt}")
         if not (math.isfinite(self.transient) and self.transient >= 0):
             raise OptionError(f"--transient must be >= 0, got {self.transient}")
 
@@ -214,6 +243,7 @@ class Settings:
 
     def __post_init__(self) -> None:
         self.actuator.check(self.rudders.full_scale)  # a profile too coarse for the rudders' range
+        self.scale.check_period(self.run.dt)
 
     @classmethod
     def from_tables(cls, tables: Mapping[str, Table]) -> Settings:

@@ -30,6 +30,7 @@ from autopilot.runtime.timebase import TimeBase
 from link import signals as sig
 from link.description.rudders import RUDDER_PRESETS, WIRE_FULL_SCALE_RAD
 from link.description.scale import NONDIMENSIONAL, Scale
+from link.program.files import check_output
 from link.program.process import EXIT_OK, OneLineParser, Stop, run_main
 from link.wire import messages as m
 from link.wire.codec import PymavlinkCodec
@@ -147,7 +148,9 @@ def parser() -> argparse.ArgumentParser:
     p = OneLineParser(prog="auv-replay", description=__doc__,
                       formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("tlog", type=Path, help="a MAVProxy-format telemetry log")
-    p.add_argument("--out", type=Path, help="the recording to write (default: the tlog's name, .rrd)")
+    p.add_argument("--out", type=Path, help="the recording to write (default: the tlog's name, .rrd); "
+                                            "refused if it exists, unless --overwrite")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     p.add_argument("--viewer", action="store_true", help="also open it in a spawned rerun viewer")
     p.add_argument("--reference", choices=[*ReferenceName, "none"], default="paper",
                    help="the desired trajectory the errors are taken against (default: paper)")
@@ -169,9 +172,10 @@ def main(argv: list[str] | None = None) -> int:
                                                                                         WIRE_FULL_SCALE_RAD)
         if not full_scale > 0:
             raise ValueError(f"--full-scale must be positive, got {full_scale}")
+        out = args.out or args.tlog.with_suffix(".rrd")
+        check_output(out, args.overwrite)
         log = read(args.tlog)
         reference = None if args.reference == "none" else REFERENCES[ReferenceName(args.reference)]
-        out = args.out or args.tlog.with_suffix(".rrd")
         with Telemetry(out, spawn_viewer=args.viewer, recording_name=args.tlog.stem, segment_s=None) as tel:
             n = replay(log, tel, reference, full_scale, scale=Scale(args.vehicle_length, args.design_speed))
         print(f"auv-replay: {n} states of vehicle {log.vehicle[0]}/{log.vehicle[1]} "  # type: ignore[index]

@@ -12,8 +12,9 @@ import sys
 from pathlib import Path
 
 from link.description.scenarios import add_preset_arguments, layered
+from link.program.files import check_output
 from link.program.process import EXIT_OK, OneLineParser, Stop, run_main, settle_heap
-from link.wire.endpoint import Endpoint
+from link.wire.endpoint import Endpoint, own_id
 from link.wire.signing import add_signing_args, signing_from
 from plant_sim.config import OPTIONS, Settings
 from plant_sim.firmware.vehicle import Vehicle
@@ -31,11 +32,12 @@ def parser() -> argparse.ArgumentParser:
                    help="a link (pymavlink connection string), given once per link: the first is the "
                         "controller's, the others ground stations' (their own, slower rates); default, as "
                         f"PX4 SITL: {' and '.join(DEFAULT_LINKS)} (offboard, then GCS)")
-    g.add_argument("--system", type=int, default=1, help="our system id (default: 1)")
-    g.add_argument("--component", type=int, default=1, help="our component id (default: 1, the autopilot)")
+    g.add_argument("--system", type=own_id, default=1, help="our system id (default: 1)")
+    g.add_argument("--component", type=own_id, default=1, help="our component id (default: 1, the autopilot)")
     g.add_argument("--tlog", type=Path, help="write a MAVProxy-format telemetry log here")
     g.add_argument("--trace", type=Path, help="write the per-step truth (.npz) here")
     g.add_argument("--summary", type=Path, help="write the vehicle summary (.json: refusals, failsafes) here")
+    g.add_argument("--overwrite", action="store_true", help="replace existing --tlog, --trace, --summary")
     g.add_argument("--check", action="store_true", help="validate the configuration and exit")
     add_preset_arguments(p)
     OPTIONS.add_to(p)
@@ -52,6 +54,9 @@ def main(argv: list[str] | None = None) -> int:
 
     def body(stop: Stop) -> int:
         settings, signing = settings_from(args), signing_from(args)
+        for output in (args.tlog, args.trace, args.summary):
+            if output is not None:
+                check_output(output, args.overwrite)
         if args.check:
             return EXIT_OK
         settings.wait.apply()  # before the link opens: a refusal leaves nothing behind

@@ -30,6 +30,9 @@ class Settings:
     wait: WaitConfig
     scale: Scale = field(default_factory=Scale)
 
+    def __post_init__(self) -> None:
+        self.scale.check_period(self.plant.dt)
+
     @classmethod
     def from_tables(cls, tables: Mapping[str, Table]) -> Settings:
         return cls(build(VehicleConfig, tables.get("vehicle"), "vehicle"), plant_params(tables),

@@ -20,9 +20,9 @@ from autopilot import config as autopilot_config
 from autopilot.launch import hil
 from autopilot.study import cases, runners
 from autopilot.study import command as study
-from link.config.options import DEG, Leaf, OptionError, Options, Section, build, merge, opt, read_table
+from link.config.options import DEG, Leaf, OptionError, Options, Section, build, merge, opt
 from link.description.rudders import RUDDER_PRESETS
-from link.description.scenarios import SCENARIOS
+from link.description.scenarios import SCENARIOS, read_table
 from plant_sim import cli as sim_cli
 from plant_sim import config as vehicle_config
 from plant_sim.firmware.flavor import FLAVORS

@@ -2,7 +2,8 @@
 
 Defaults: lockstep, the paper's scenario (y_d = 2 sin 2t, psi_d = sin 2t, psi0 = 30 deg),
 feedback linearization at lambda = 5, 20 s of model time. Writes under logs/<run>/:
-autopilot.rrd, vehicle.tlog, summary.json, and the per-step traces of both sides.
+autopilot.rrd, vehicle.tlog, summary.json, and the per-step traces of both sides; a --run-dir
+that holds anything is refused unless --overwrite is given.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from autopilot.runtime.actuation import Profile
 from link.config.options import OptionError, Options, Table
 from link.description.scenarios import add_preset_arguments, layered
 from link.program.clock import WALL
+from link.program.files import check_output
 from link.program.process import EXIT_LINK, EXIT_OK, Interrupted, OneLineParser, Stop, run_main
 from link.wire.signing import write_key
 from link.wire.transport import free_port
@@ -53,7 +55,9 @@ def parser() -> argparse.ArgumentParser:
     g = p.add_argument_group("launcher")
     g.add_argument("--signing", action="store_true",
                    help="sign both sides with a fresh key (run dir/signing.key, mode 0600)")
-    g.add_argument("--run-dir", type=Path, default=None, help="default: logs/<date-time>-<pid>")
+    g.add_argument("--run-dir", type=Path, default=None,
+                   help="default: logs/<date-time>-<pid>; refused if it holds anything, unless --overwrite")
+    g.add_argument("--overwrite", action="store_true", help="replace an earlier run's files in --run-dir")
     g.add_argument("--viewer", action="store_true", help="also stream to a spawned rerun viewer")
     g.add_argument("--no-recording", action="store_true", help="no .rrd (summary and traces still written)")
     g.add_argument("--timeout", type=float, default=900.0, help="wall s for the whole run (default: 900)")
@@ -116,10 +120,11 @@ def refuse_mismatch(profile: Profile, flavor: FlavorName) -> None:
 def commands(args: argparse.Namespace, p: Plan, run_dir: Path, port: int) -> tuple[list[str], list[str]]:
     sim = [sys.executable, "-m", "plant_sim", "--connect", f"udpout:127.0.0.1:{port}",
            "--tlog", str(run_dir / "vehicle.tlog"), "--trace", str(run_dir / "vehicle_trace.npz"),
-           "--summary", str(run_dir / "vehicle_summary.json"),
+           "--summary", str(run_dir / "vehicle_summary.json"), "--overwrite",
            *vehicle_config.OPTIONS.argv(p.vehicle_tables)]
+    # --overwrite to both: the launcher has checked the run directory, and writes into it first.
     ap = [sys.executable, "-m", "autopilot", "--connect", f"udpin:127.0.0.1:{port}",
-          "--run-dir", str(run_dir), *AUTOPILOT.argv(p.autopilot_tables)]
+          "--run-dir", str(run_dir), "--overwrite", *AUTOPILOT.argv(p.autopilot_tables)]
     if p.autopilot.actuator.actuator is Profile.RC_OVERRIDE:
         ap += ["--system", str(p.vehicle.vehicle.gcs_system)]  # overrides count only from the GCS id
     if args.viewer:
@@ -218,6 +223,7 @@ def main(argv: list[str] | None = None) -> int:
     def body(_stop: Stop) -> int:
         p = plan(args)  # a bad configuration is refused here, in one line, before any process starts
         run_dir = args.run_dir or Path("logs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
+        check_output(run_dir, args.overwrite)  # before anything is written: an earlier run stays whole
         sim, ap = commands(args, p, run_dir, free_port())
         run_dir.mkdir(parents=True, exist_ok=True)
         if args.signing:

@@ -14,7 +14,9 @@ recording (autopilot.recording.recorder). This module decides what to do:
 - the vehicle disarmed by someone else: said, and the run ends with ControlLostError
   (exit 3), unless `rearm` allows one re-arm; a run that controlled nothing is an error too;
 - no telemetry for `hold_timeout`: neutral commands until it returns; for
-  `telemetry_timeout`: PeerLostError.
+  `telemetry_timeout`: PeerLostError;
+- a non-finite output of the law is never sent: neutral rudders go instead, the vehicle is
+  disarmed and the run ends with ControlLostError (exit 3).
 """
 
 from __future__ import annotations
@@ -86,6 +88,7 @@ class ControlLoop:
         self.interruptions = Interruptions()
         self.authority = AuthorityWatch(actuation, actuation.rudders)  # mode and rudders still ours
         self.vehicle_counts: dict[str, int] = {}
+        self.failure: str | None = None  # set: the run ends with ControlLostError at the loop's next turn
 
     @property
     def health(self) -> Any:
@@ -254,9 +257,12 @@ class ControlLoop:
             meas, north = to_model(meas, self.scale), north / self.scale.length
         alpha_s, alpha_b = self.core.step(meas)
         if not (math.isfinite(alpha_s) and math.isfinite(alpha_b)):
+            # Never sent: neutral instead, and the run ends (_check_controller) with exit 3.
             self.refused["controller_nonfinite"] += 1
-            if self.refused["controller_nonfinite"] == 1:
-                log.warning("non-finite controller output at run time %.3f s; sending neutral", t)
+            if self.failure is None:
+                self.failure = (f"the controller's output was not finite at run time {t:.3f} s "
+                                f"(neutral rudders sent instead); ending the run")
+                self.recorder.event(t, "non-finite controller output: neutral sent, run ended", "WARN")
             alpha_s = alpha_b = 0.0
         self._last_command = self.act.messages(state.stamp_us, alpha_s, alpha_b)
         self.authority.sent(state.stamp_us, alpha_s, alpha_b)
@@ -346,6 +352,7 @@ class ControlLoop:
         while not self.done:
             wait = min(0.1, self.supervisor.wake(self.clock.now()) + 1e-4)
             self._dispatch(self.link.receive(wait))
+            self._check_controller()
             now = self.clock.now()
             self._check_silence(now)
             self._check_disarm(now)
@@ -353,8 +360,17 @@ class ControlLoop:
             if self.interruptions.rearm_reason is not None:
                 self._rearm()
             self.session.send_heartbeat(now)
+        self._check_controller()
         self.set_armed(False)
         self.recorder.event(self.t, "disarmed")
+
+    def _check_controller(self) -> None:
+        """A controller that said something non-finite is not flown on: disarm, and end the run."""
+        if self.failure is None:
+            return
+        self.set_armed(False)
+        self.recorder.event(self.t, "disarmed")
+        raise ControlLostError(self.failure)
 
     def check_controlled(self) -> None:
         """A run that controlled nothing is an error, however it ended."""

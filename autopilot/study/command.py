@@ -10,7 +10,6 @@ over UDP step for step); `--udp` runs each case through `auv-hil` as two process
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -23,6 +22,7 @@ from autopilot.study.cases import CASES, VEHICLE, Case
 from autopilot.study.runners import run_all, run_batched
 from link.description.scenarios import SCENARIOS, Scenario
 from link.program.clock import WALL
+from link.program.files import MAX_INPUT_BYTES, check_output, read_json
 from link.program.process import EXIT_OK, OneLineParser, Stop, run_main
 
 
@@ -35,7 +35,9 @@ def parser() -> argparse.ArgumentParser:
                    help="indices of the cases: " + ", ".join(f"{i}={c.label}" for i, c in enumerate(CASES)))
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     p.add_argument("--udp", action="store_true", help="run every case as two processes over UDP (slower)")
-    p.add_argument("--out", type=Path, default=None, help="default: logs/study-<date-time>")
+    p.add_argument("--out", type=Path, default=None,
+                   help="default: logs/study-<date-time>; refused if it holds anything, unless --overwrite")
+    p.add_argument("--overwrite", action="store_true", help="replace an earlier study's files in --out")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--findings", type=Path, metavar="STUDY_JSON",
                    help="print the findings table of an earlier study's study.json (Markdown) and exit")
@@ -113,10 +115,7 @@ def paired_with(cases: list[Case], claimed: dict[str, list[tuple[str, str]]]) ->
 
 def _findings(path: Path) -> None:
     """--findings: the Markdown tables of an earlier study's study.json."""
-    try:
-        doc = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise ValueError(f"{path} is not JSON: {e}") from None
+    doc = read_json(path, "study", MAX_INPUT_BYTES)
     print(findings.markdown(doc))
 
 
@@ -151,6 +150,7 @@ def main(argv: list[str] | None = None) -> int:
             return EXIT_OK
         runs, draws = _plan(args)
         out = args.out or Path("logs") / f"study-{time.strftime('%Y%m%d-%H%M%S')}"
+        check_output(out, args.overwrite)
         out.mkdir(parents=True, exist_ok=True)
         start = WALL.now()
         tuned = None

@@ -338,13 +338,36 @@ def _convert(f: dataclasses.Field, kind: Any, optional: bool, value: Any, where:
     raise OptionError(f"{where} must be {'none or ' if optional else ''}{name}, got {value!r}")
 
 
-def read_table(path: Path, what: str = "config") -> Table:
-    """A TOML (.toml) or JSON file holding one table."""
+MAX_DEPTH = 16  # nesting of a config's tables: the deepest declared is 3 (plant.current.seed)
+
+
+def parse_table(raw: bytes, path: Path | str, what: str = "config") -> Table:
+    """A TOML (`path` ends .toml) or JSON document holding one table, nested at most MAX_DEPTH
+    deep. (The file is read by link.description.scenarios.read_table, which bounds it.)"""
     try:
-        text = Path(path).read_text()
+        text = raw.decode("utf-8")
         data = tomllib.loads(text) if Path(path).suffix == ".toml" else json.loads(text)
-    except (OSError, ValueError) as e:
+    except RecursionError:  # both parsers recurse per nesting level
+        raise OptionError(f"{what} {path} is nested too deeply (at most {MAX_DEPTH} levels)") from None
+    except ValueError as e:  # UnicodeDecodeError, TOMLDecodeError and JSONDecodeError among them
         raise OptionError(f"cannot read {what} {path}: {e}") from None
     if not isinstance(data, dict):
         raise OptionError(f"{what} {path} must hold a table (a JSON object)")
+    if _depth(data) > MAX_DEPTH:
+        raise OptionError(f"{what} {path} is nested too deeply (at most {MAX_DEPTH} levels)")
     return data
+
+
+def _depth(value: Any) -> int:
+    """Nesting of tables and arrays; iterative, so a deep document cannot exhaust the stack."""
+    deepest, todo = 0, [(value, 1)]
+    while todo:
+        node, depth = todo.pop()
+        children = node.values() if isinstance(node, dict) else node if isinstance(node, list) else ()
+        for child in children:
+            if isinstance(child, dict | list):
+                if depth + 1 > MAX_DEPTH:
+                    return depth + 1
+                todo.append((child, depth + 1))
+        deepest = max(deepest, depth)
+    return deepest

@@ -14,6 +14,7 @@ from types import MappingProxyType
 from link.config.options import Section, Table, opt
 
 WIRE_FULL_SCALE_RAD = 1000.0  # the paper's preset: wide enough for the ~140 rad its task asks for
+MAX_FULL_SCALE_RAD = 10 * WIRE_FULL_SCALE_RAD  # beyond, a normalized command is a vanishing float32
 
 
 class ParameterError(ValueError):
@@ -23,6 +24,13 @@ class ParameterError(ValueError):
 def positive(name: str, value: float) -> None:
     if not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
         raise ParameterError(f"{name} must be a positive finite number, got {value!r}")
+
+
+def within(name: str, value: float, low: float, high: float, unit: str = "") -> None:
+    """`value` in [low, high]: a stated range, so that nothing derived from it overflows."""
+    if not isinstance(value, int | float) or not math.isfinite(value) or not low <= value <= high:
+        raise ParameterError(f"{name} must be within [{low:g}, {high:g}]{' ' + unit if unit else ''}, "
+                             f"got {value!r}")
 
 
 def optional_positive(name: str, value: float | None) -> None:
@@ -45,6 +53,9 @@ class Rudders:
         optional_positive("rudder rate_limit", self.rate_limit)
         optional_positive("rudder time_constant", self.time_constant)
         positive("rudder full_scale", self.full_scale)
+        if self.full_scale > MAX_FULL_SCALE_RAD:
+            raise ParameterError(f"rudder full_scale must be at most {MAX_FULL_SCALE_RAD:g} rad, "
+                                 f"got {self.full_scale!r}")
         if self.limit is not None and self.limit > self.full_scale:
             raise ParameterError(
                 f"rudder limit {self.limit} rad exceeds the wire's full scale {self.full_scale} rad"

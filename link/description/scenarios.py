@@ -20,8 +20,9 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-from link.config.options import OptionError, Options, Table, merge, read_table
+from link.config.options import OptionError, Options, Table, merge, parse_table
 from link.description.rudders import RUDDER_PRESETS
+from link.program.files import MAX_CONFIG_BYTES, InputFileError, read_regular
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,6 +71,17 @@ def add_preset_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--rudders", choices=list(RUDDER_PRESETS), help="rudder preset (default: paper)")
     g.add_argument("--config", type=Path, metavar="FILE",
                    help="TOML or JSON: a table per section, keys as the flags below (default: none)")
+
+
+def read_table(path: Path, what: str = "config") -> Table:
+    """A config file: a regular file of at most MAX_CONFIG_BYTES, opened without blocking
+    (link.program.files.read_regular: a FIFO or /dev/zero is refused, not waited on or read),
+    holding one table (link.config.options.parse_table)."""
+    try:
+        raw = read_regular(path, what, MAX_CONFIG_BYTES)
+    except InputFileError as e:
+        raise OptionError(str(e)) from None
+    return parse_table(raw, path, what)
 
 
 def layered(options: Options, ns: argparse.Namespace) -> dict[str, Table]:

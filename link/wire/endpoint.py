@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import math
 import os
@@ -103,6 +104,19 @@ class _NoStop:
 _NO_STOP = _NoStop()
 
 
+def own_id(text: str) -> int:
+    """An argparse type for this side's own system or component id: 1-255. 0 is no one's: a
+    target system or component 0 is a broadcast, and MAV_COMP_ID_ALL (0) "is not a valid source
+    component id" (MAVLink common.xml, MAV_COMPONENT; mavlink.io's routing guide: system ids are 1-255)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer id 1-255, got {text!r}") from None
+    if not 1 <= value <= 255:
+        raise argparse.ArgumentTypeError(f"must be 1-255 (0 is the broadcast address), got {value}")
+    return value
+
+
 class Endpoint:
     """Own system and component ids; non-blocking receive of whole datagrams.
 
@@ -117,8 +131,8 @@ class Endpoint:
     def __init__(self, url: str, system: int, component: int, tlog: Path | str | None = None,
                  signing: SigningConfig | None = None, faults: FaultSpec | None = None,
                  clock: Clock = WALL, stop: Stop | None = None, wait: WaitConfig | None = None) -> None:
-        if not (1 <= system <= 255 and 0 <= component <= 255):
-            raise ValueError(f"system id must be 1-255 and component id 0-255, got {system}, {component}")
+        if not (1 <= system <= 255 and 1 <= component <= 255):  # 0 is the broadcast id (own_id)
+            raise ValueError(f"system and component ids must be 1-255, got {system}, {component}")
         self.url, self.clock = url, clock
         # The signer first: a frame it refuses as signed before its start was signed before
         # our socket existed, so a genuine peer's first datagram is never one of them.

@@ -76,6 +76,10 @@ NEW_STREAM_WINDOW = 60 * 100_000  # 1 minute in 10 us units
 MAX_KEY_FILE_BYTES = 1024  # a key file is 64 hex digits (+ whitespace) or 32 bytes
 TIMESTAMP_SUFFIX = ".timestamp"  # the timestamp file: beside the key file, this appended
 STORE_INTERVAL_S = 1.0  # the timestamp file is rewritten at most this often (injected clock)
+TIMESTAMP_LIMIT = 1 << 48  # the signature block's timestamp is 6 bytes: every stamp is below
+# A stored value must leave this much room (a year of 10 us units) below the limit, or it is
+# refused at start: else the run's own stamps would reach a value the store cannot hold.
+TIMESTAMP_HEADROOM = 365 * 86400 * 100_000
 
 UNSIGNED, BAD_SIGNATURE, REPLAY = "unsigned", "bad_signature", "replay"
 VERDICTS = (UNSIGNED, BAD_SIGNATURE, REPLAY)
@@ -189,6 +193,9 @@ class TimestampStore:
         self.key_path = Path(os.path.realpath(key_path))
         self.path = timestamp_path(key_path)
         self.stored = self.read()
+        if self.stored >= TIMESTAMP_LIMIT - TIMESTAMP_HEADROOM:
+            raise SigningError(f"signing timestamp file {self.path} holds {self.stored}, less than a year of "
+                               f"timestamps below the 48-bit limit; use a new key file")
 
     def read(self) -> int:
         """The stored value; 0 when there is no timestamp file yet."""
@@ -199,7 +206,7 @@ class TimestampStore:
             value = int(data.decode("ascii").strip())
         except (UnicodeDecodeError, ValueError):
             value = -1
-        if not 0 <= value < 1 << 48:
+        if not 0 <= value < TIMESTAMP_LIMIT:
             raise SigningError(f"signing timestamp file {self.path} does not hold a timestamp "
                                f"({len(data)} bytes); it is written only by this program")
         return value
@@ -214,9 +221,12 @@ class TimestampStore:
             os.close(fd)  # releases the lock
 
     def save(self, value: int) -> int:
-        """Store `value` unless the file already holds as much; the value now stored."""
+        """Store `value` unless the file already holds as much; the value now stored. A value
+        the reader would refuse (at or over the 48-bit limit) is never written."""
         if value <= self.stored:
             return self.stored
+        if value >= TIMESTAMP_LIMIT:
+            raise SigningError(f"signing timestamp {value} is past the 48-bit limit; not stored")
         with self._locked():
             current = self.read()  # the other side of the run may have moved it on
             if value > current:

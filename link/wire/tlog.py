@@ -23,7 +23,7 @@ import struct
 from pathlib import Path
 
 from link.program.clock import WALL, Clock
-from link.program.files import open_private
+from link.program.files import MAX_INPUT_BYTES, open_private, read_regular
 
 _STAMP = struct.Struct(">Q")
 MAX_PENDING = 256  # records kept before a flush is forced
@@ -99,8 +99,10 @@ class TlogError(ValueError):
 def read_tlog(path: Path | str, max_records: int = 50_000_000) -> list[tuple[int, bytes]]:
     """The records of a tlog (MAVProxy's format: this module's, or a real vehicle's): (wall-clock
     us since the epoch, one MAVLink 1 or 2 frame). A record cut short at the end (a writer
-    killed mid-write) ends the list; a record that is not a frame raises TlogError."""
-    data = Path(path).read_bytes()
+    killed mid-write) ends the list; a record that is not a frame raises TlogError. The file is
+    read as every user-given input is (link.program.files.read_regular): a FIFO, a device or a
+    file over MAX_INPUT_BYTES is refused before a byte is read."""
+    data = read_regular(path, "tlog", MAX_INPUT_BYTES)
     out: list[tuple[int, bytes]] = []
     i, n = 0, len(data)
     while i + _STAMP.size + 3 <= n and len(out) < max_records:

@@ -9,6 +9,7 @@ from link.config.options import DEG, opt
 from link.description.coefficients import PAPER, Coefficients, overridden
 from link.description.rudders import ParameterError, Rudders
 from link.description.rudders import positive as _positive
+from link.description.scale import control_period
 
 __all__ = ["CrossFlowDrag", "Current", "Drift", "ParameterError", "PlantParams", "Rudders"]
 
@@ -101,6 +102,7 @@ class PlantParams:
     def __post_init__(self) -> None:
         _positive("cruise speed u", self.u)
         _positive("control period dt", self.dt)
+        control_period("control period dt", self.dt)
         if not isinstance(self.substeps, int) or not 1 <= self.substeps <= 1000:
             raise ParameterError(f"substeps must be an integer in 1..1000, got {self.substeps!r}")
         for name in ("x0", "y0", "psi0"):
