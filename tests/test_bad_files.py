@@ -20,6 +20,7 @@ import hashlib
 import math
 import os
 import re
+import threading
 from pathlib import Path
 
 import pytest
@@ -69,8 +70,21 @@ def bad_input(tmp_path: Path, kind: str, suffix: str = ".toml") -> tuple[Path, s
                                           ("deep", ".json")])
 def test_a_config_that_is_no_regular_file_or_too_deep_is_refused_in_process(tmp_path, kind, suffix):
     path, says = bad_input(tmp_path, kind, suffix)
-    with pytest.raises(OptionError, match=says):
-        read_table(path)
+    outcome: list[BaseException | None] = []
+
+    def attempt() -> None:
+        try:
+            read_table(path)
+            outcome.append(None)
+        except BaseException as e:  # RecursionError and MemoryError too: the test names what it wanted
+            outcome.append(e)
+
+    # On a thread with a deadline: a blocking open of the FIFO would otherwise hang the suite.
+    worker = threading.Thread(target=attempt, daemon=True)
+    worker.start()
+    worker.join(10.0)
+    assert outcome, f"read_table({path}) still blocked after 10 s"
+    assert isinstance(outcome[0], OptionError) and says in str(outcome[0]), repr(outcome[0])
 
 
 def test_a_config_nested_within_the_bound_but_deep_in_tables_is_refused(tmp_path):
@@ -243,6 +257,7 @@ def test_a_second_hil_run_into_a_run_dir_is_refused_without_overwrite(tmp_path):
     assert again.returncode == 2
     assert "give --overwrite" in one_line_error(again.stderr, "auv-hil")
     assert digest(d) == before  # every file of the first run, byte for byte, and no new one
+    print(f"\nsecond run refused: {len(before)} files of the first kept byte for byte")
     replaced = run("autopilot.launch.hil", *args, "--overwrite", timeout=120)
     assert replaced.returncode == 0, replaced.stderr
     assert digest(d)["signing.key"] != before["signing.key"]  # a fresh key: the run did replace them
