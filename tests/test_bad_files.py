@@ -17,6 +17,7 @@ nothing overwritten or lost.
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 import os
 import re
@@ -44,6 +45,7 @@ from link.wire import messages as m
 from link.wire.signing import TIMESTAMP_LIMIT, SigningError, TimestampStore, timestamp_path, write_key
 from plant_sim import cli as sim_cli
 from tests.procs import one_line_error, run
+from tests.recordings import tlog_messages
 from tests.test_timing import DT, ScriptedVehicle
 
 DEEP = 5000  # nesting levels: past Python's default recursion limit of 1000
@@ -224,6 +226,27 @@ def test_a_non_finite_command_is_never_sent_and_ends_the_run():
     assert loop.refused["controller_nonfinite"] >= 1
     arms = [c.params[0] for _, c in veh.link.sent_of(m.CommandLong) if c.command == 400]
     assert arms == [1.0, 0.0] and not veh.armed
+
+
+@pytest.mark.slow
+def test_a_law_that_overflows_in_a_real_run_is_never_flown_on(tmp_path):
+    """Two processes: the controller's model with N_r = 1e308 (finite, in no bound) makes the
+    law's output overflow at the first state. The vehicle receives neutral, is disarmed, and
+    the run ends with exit 3 and the autopilot's one error line; it used to exit 0."""
+    d = tmp_path / "run"
+    proc = run("autopilot.launch.hil", "--model-set", "N_r=1e308", "--duration", "0.5", "--no-recording",
+               "--run-dir", str(d), timeout=120)
+    assert proc.returncode == 3, proc.stderr
+    errors = [ln for ln in proc.stderr.splitlines() if ln.startswith("auv-autopilot: error: ")]
+    assert errors == ["auv-autopilot: error: the controller's output was not finite at run time 0.000 s "
+                      "(neutral rudders sent instead); ending the run"], proc.stderr
+    summary = json.loads((d / "summary.json").read_text())  # written however the run ended
+    assert summary["safety"]["refused"]["controller_nonfinite"] == 1 and summary["steps"] == 1
+    targets = [x for x in tlog_messages(d / "vehicle.tlog") if x.get_type() == "SET_ACTUATOR_CONTROL_TARGET"]
+    assert targets and all(x.controls[:2] == [0.0, 0.0] for x in targets)  # only neutral ever sent
+    vehicle = json.loads((d / "vehicle_summary.json").read_text())
+    assert vehicle["accepted"]["commands"] == 2 and vehicle["armed"] is False  # armed, then disarmed
+    print(f"\noverflowing law: {len(targets)} commands sent, all neutral; exit {proc.returncode}")
 
 
 # --- outputs never overwritten ---------------------------------------------------------------

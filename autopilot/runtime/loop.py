@@ -348,6 +348,7 @@ class ControlLoop:
         self.recorder.event(self.t, "armed")
         self.engage()
         self._answer_deferred()  # the state that came with the arming (or the mode): the run's first
+        self._check_controller()
         self.supervisor.state(self.clock.now())
         while not self.done:
             wait = min(0.1, self.supervisor.wake(self.clock.now()) + 1e-4)
