@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -27,7 +28,8 @@ if TYPE_CHECKING:
 
 
 def default_run_dir() -> Path:
-    return Path("logs") / time.strftime("%Y%m%d-%H%M%S")
+    """One per process (the pid): two runs started in the same second are not refused as one."""
+    return Path("logs") / f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
 
 
 def parser() -> argparse.ArgumentParser:
@@ -39,7 +41,7 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--component", type=own_id, default=191,
                    help="our component id (default: 191, MAV_COMP_ID_ONBOARD_COMPUTER)")
     g.add_argument("--run-dir", type=Path, default=None,
-                   help="default: logs/<date-time>; refused if it holds anything, unless --overwrite")
+                   help="default: logs/<date-time>-<pid>; refused if it holds anything, unless --overwrite")
     g.add_argument("--overwrite", action="store_true",
                    help="replace an earlier run's files in --run-dir, and an existing --tlog")
     g.add_argument("--no-recording", action="store_true", help="no .rrd (summary and trace still written)")
