@@ -147,8 +147,9 @@ def test_check_refuses_values_out_of_range(args, says):
 
 
 @pytest.mark.parametrize("args, says", [
-    (["--dt", "1e308"], r"--dt must be within \[1e-05, 1\] model s"),
-    (["--dt", "1e-300"], r"--dt must be within \[1e-05, 1\] model s"),
+    # auv-hil names the vehicle's declaration or the autopilot's, whichever it checks first
+    (["--dt", "1e308"], r"(--dt|control period dt) must be within \[1e-05, 1\] model s"),
+    (["--dt", "1e-300"], r"(--dt|control period dt) must be within \[1e-05, 1\] model s"),
     (["--lambda1", "1e300"], "lambda1 must be at most 10000 1/s"),
     (["--lambda2", "1e300"], "lambda2 must be at most 10000 1/s"),
     (["--controller", "adaptive", "--gamma", "1e300"], "gamma must be at most 1e"),
