@@ -21,7 +21,7 @@ from tests.procs import free_port, one_line_error, run
     ("plant_sim", "auv-sim", ["--rudder-limit", "-0.4", "--check"], "rudder limit"),
     ("autopilot", "auv-autopilot", ["--dt", "0"], "--dt must be positive"),
     ("autopilot", "auv-autopilot", ["--lambda1", "-5"], "lambda1 must be a positive"),
-    ("autopilot.launch.hil", "auv-hil", ["--dt", "0"], "--dt must be positive"),
+    ("autopilot.launch.hil", "auv-hil", ["--dt", "0"], "(--dt|control period dt) must be a? ?positive"),
     ("autopilot.launch.hil", "auv-hil", ["--set-nothing"], "unrecognized arguments"),
     ("autopilot.launch.hil", "auv-hil", ["--drift", "-5"], "drift delta"),
     ("autopilot", "auv-autopilot",
