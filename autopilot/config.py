@@ -42,6 +42,7 @@ from autopilot.controllers.fuzzy import (
 )
 from autopilot.controllers.fuzzy import RuleBase as FuzzyRules
 from autopilot.guidance.capture import Authority
+from autopilot.guidance.demand import demand
 from autopilot.guidance.reference import REFERENCES, ReferenceName
 from autopilot.runtime.actuation import Actuation, ActuatorConfig
 from autopilot.runtime.loop import LoopConfig
@@ -228,6 +229,9 @@ ACTUATOR = Section("actuator", ActuatorConfig)
 OPTIONS = Options(CONTROL, RUN, LOOP, ACTUATOR, RUDDERS, SCALE, FAULTS, WAIT)
 
 
+FEASIBLE_WINDOW = 30.0  # model s of the path whose demand is judged before arming
+
+
 @dataclass(frozen=True, slots=True)
 class Settings:
     """Everything the autopilot process is configured with, built from its tables."""
@@ -243,6 +247,23 @@ class Settings:
 
     def __post_init__(self) -> None:
         self.actuator.check(self.rudders.full_scale)  # a profile too coarse for the rudders' range
+        self._check_feasible()
+
+    def _check_feasible(self) -> None:
+        """A path the rudders cannot fly even on it is refused before arming, where a capture
+        is asked for (a run with --capture off may still fly it saturated, as a study does)."""
+        a = self.authority()
+        if a is None:
+            return
+        d = demand(REFERENCES[self.run.reference], a.plant, FEASIBLE_WINDOW, dt=0.01)
+        angle, rate = d.fraction(a.limit, a.rate_limit or math.inf)
+        if angle > 1.0 or rate > 1.0:
+            T = self.scale.time
+            limit_rate = "no rate limit" if a.rate_limit is None else f"{a.rate_limit / T:.3g} rad/s"
+            raise OptionError(
+                f"--reference {self.run.reference} asks {max(d.angle):.3g} rad and {max(d.rate) / T:.3g} "
+                f"rad/s of the rudders on the path itself, beyond their {a.limit:.3g} rad and {limit_rate}; "
+                "choose --reference flyable or inside, or --capture off to fly it saturated")
         self.scale.check_period(self.run.dt)
 
     @classmethod

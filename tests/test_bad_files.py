@@ -173,7 +173,9 @@ def test_the_bounds_let_every_shipped_setting_through():
     from plant_sim.config import Settings as VehicleSettings
 
     remus = read_table(Path(__file__).resolve().parent.parent / "link/description/vehicles/remus600.toml")
-    for tables in [s.tables for s in SCENARIOS.values()] + [remus]:
+    flown = {**remus, "run": {"reference": "flyable"}}  # as docs/vehicle.md runs it (the paper's path
+    # asks 140 rad of its +/-0.4 rad rudders: refused before arming, tests/test_capture.py)
+    for tables in [s.tables for s in SCENARIOS.values()] + [flown]:
         VehicleSettings.from_tables({k: v for k, v in tables.items() if k in {"plant", "rudders", "scale"}})
         autopilot_config.Settings.from_tables({k: v for k, v in tables.items()
                                                if k in {"control", "run", "rudders", "scale"}})

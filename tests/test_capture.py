@@ -107,3 +107,13 @@ def test_the_issue_s_starts_are_captured_and_tracked(scenario, plant, capture):
     assert plan.end < 40.0 and after.sum() > 1000
     assert e_y[after].max() < 1e-3  # metres from the path itself, after the capture
     assert not saturated[:, after].any()  # and no saturation once on it
+
+
+def test_a_path_the_rudders_cannot_fly_is_refused_before_arming():
+    from link.config.options import OptionError
+
+    line = r"^--reference paper asks 62.9 rad and 197 rad/s of the rudders on the path itself, beyond"
+    with pytest.raises(OptionError, match=line + r" their 0.4 rad and 2 rad/s; choose"):
+        Settings.from_tables(tables_for(rudders={"limit": 0.4, "rate_limit": 2.0, "full_scale": 0.4}))
+    flown_saturated = tables_for(rudders={"limit": 0.4, "full_scale": 0.4}, run={"capture": "off"})
+    assert Settings.from_tables(flown_saturated).authority() is None  # as a study of saturation does

@@ -129,11 +129,14 @@ def _plan(*argv: str) -> hil.Plan:
     return hil.plan(hil.parser().parse_args(list(argv)))
 
 
+FLOWN = ("--rudders", "realistic", "--reference", "flyable")  # PWM fine enough; a path they can fly
+
+
 @pytest.mark.parametrize("argv, profile", [
     ((), Profile.TARGET),
     (("--flavor", "px4", "--mode", "realtime"), Profile.DO_SET_ACTUATOR),
-    (("--flavor", "ardupilot", "--mode", "realtime", "--rudders", "realistic"), Profile.DO_SET_SERVO),
-    (("--flavor", "ardupilot", "--mode", "realtime", "--rudders", "realistic", "--actuator", "rc-override"),
+    (("--flavor", "ardupilot", "--mode", "realtime", *FLOWN), Profile.DO_SET_SERVO),
+    (("--flavor", "ardupilot", "--mode", "realtime", *FLOWN, "--actuator", "rc-override"),
      Profile.RC_OVERRIDE),
 ])
 def test_auv_hil_drives_each_flavor_with_the_profile_it_takes(argv, profile):
@@ -145,7 +148,7 @@ def test_auv_hil_drives_each_flavor_with_the_profile_it_takes(argv, profile):
 @pytest.mark.parametrize("argv, wanted", [
     (("--flavor", "px4", "--mode", "realtime", "--actuator", "target"),
      "--actuator target: a --flavor px4 vehicle does not take it; it takes do-set-actuator"),
-    (("--flavor", "ardupilot", "--mode", "realtime", "--rudders", "realistic",
+    (("--flavor", "ardupilot", "--mode", "realtime", *FLOWN,
       "--actuator", "do-set-actuator"),
      "--actuator do-set-actuator: a --flavor ardupilot vehicle does not take it; it takes do-set-servo or "
      "rc-override"),

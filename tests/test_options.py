@@ -62,6 +62,8 @@ def _through_hil(side: str, argv: list[str]):
         profile = argv[argv.index("--actuator") + 1] if "--actuator" in argv else None
         flavor = [f.name for f in FLAVORS.values() if profile in {str(path) for path in f.paths}]
         argv = [*argv, "--mode", "realtime", *(["--flavor", flavor[0]] if profile else [])]
+    if side == "vehicle":  # limited rudders and the paper's path: the autopilot would refuse to capture
+        argv = [*argv, "--capture", "off"]
     p = hil.plan(hil.parser().parse_args(argv))
     if side == "vehicle":
         return _settings(side, vehicle_config.OPTIONS.argv(p.vehicle_tables))
@@ -71,7 +73,7 @@ def _through_hil(side: str, argv: list[str]):
 # Some values are valid only beside another: ArduPilot-style telemetry needs real time, a fault
 # seed matters only when some fault is on, a rudder's channel only with a profile that has channels.
 CONTEXTS = ({}, {"vehicle": {"mode": "realtime"}}, {"faults": {"loss": 0.1}},
-            {"actuator": {"actuator": "do-set-actuator"}})
+            {"actuator": {"actuator": "do-set-actuator"}}, {"run": {"capture": "off"}})
 
 
 def _sample(side: str, leaf: Leaf) -> list[str] | None:
@@ -221,6 +223,7 @@ def test_layers_merge_key_by_key(tmp_path: Path):
 def test_both_sides_read_one_rudder_preset():
     args = ["--rudders", "realistic"]
     vehicle = sim_cli.settings_from(sim_cli.parser().parse_args(args))
-    autopilot = autopilot_cli.settings_from(autopilot_cli.parser().parse_args(args))
+    flown = [*args, "--reference", "flyable"]  # the paper's path is refused with these rudders
+    autopilot = autopilot_cli.settings_from(autopilot_cli.parser().parse_args(flown))
     assert vehicle.plant.rudders == autopilot.rudders
     assert autopilot.actuation().full_scale == 0.4 == autopilot.core().full_scale
