@@ -13,7 +13,7 @@ import numpy as np
 
 from autopilot.config import OPTIONS, Settings
 from autopilot.control.core import AutopilotCore
-from autopilot.recording.summary import format_summary, tracking_summary, write_summary
+from autopilot.recording.summary import capture_summary, format_summary, tracking_summary, write_summary
 from autopilot.runtime import preflight
 from autopilot.runtime.loop import ControlLoop
 from link.description.scenarios import add_preset_arguments, layered
@@ -92,11 +92,13 @@ def finish(settings: Settings, run_dir: Path, loop: ControlLoop, wall: float) ->
     trace = loop.core.trace()
     np.savez(run_dir / "autopilot_trace.npz", **trace)
     summary = tracking_summary(trace, settings.run.transient)
+    authority = loop.core.authority
     summary.update(controller=repr(loop.core.controller), wall_s=wall,
                    steps_per_s=summary["steps"] / wall if wall > 0 else 0.0,
                    link=link_summary(loop, wall), recording_counts=loop.recorder.tel.counts(),
                    time=loop.time_bases(),
                    final_terms=loop.core.controller.terms(), safety=loop.safety(),
+                   capture=capture_summary(trace, loop.core.captures, authority and authority.limit),
                    units={"length_m": settings.scale.length, "time_s": settings.scale.time})
     write_summary(run_dir / "summary.json", summary)
     return summary

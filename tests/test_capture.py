@@ -117,3 +117,22 @@ def test_a_path_the_rudders_cannot_fly_is_refused_before_arming():
         Settings.from_tables(tables_for(rudders={"limit": 0.4, "rate_limit": 2.0, "full_scale": 0.4}))
     flown_saturated = tables_for(rudders={"limit": 0.4, "full_scale": 0.4}, run={"capture": "off"})
     assert Settings.from_tables(flown_saturated).authority() is None  # as a study of saturation does
+
+
+def test_the_summary_says_when_the_capture_ended_and_what_came_after():
+    from autopilot.recording.summary import capture_summary
+
+    tables = tables_for("realistic", dt=0.01, plant={"psi0": 5.0})
+    _, core, _ = run(tables, 40.0)
+    trace = core.trace()
+    s = capture_summary(trace, core.captures, core.authority.limit)
+    (plan,) = core.captures
+    assert s["planned"] == 1 and s["start_s"] == 0.0 and s["end_s"] == plan.end == s["length_s"]
+    after = trace["t"] >= plan.end
+    assert s["e_y_rms_after"] == pytest.approx(float(np.sqrt(np.mean(trace["e_y"][after] ** 2))), rel=1e-12)
+    assert s["captured"] and s["saturated_after_s"] == 0.0
+    # a command held at the limit after the capture is counted, step by step (dt = 0.01)
+    held = dict(trace, alpha_s_cmd=np.where(after, 0.4, trace["alpha_s_cmd"]))
+    assert capture_summary(held, core.captures, 0.4)["saturated_after_s"] == pytest.approx(
+        0.01 * after.sum(), rel=1e-9)
+    assert capture_summary(trace, [], None) is None  # no capture: none said

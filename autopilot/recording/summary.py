@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from autopilot.guidance.capture import CaptureReference
 from autopilot.recording import metrics
 from link import signals as sig
 from link.program.files import write_json
@@ -30,6 +31,25 @@ def tracking_summary(trace: dict[str, np.ndarray], transient: float) -> dict[str
     for name in SIGNALS:
         out[name] = metrics.series_windows(t, trace[name], steady, dt)
     return out
+
+
+def capture_summary(trace: dict[str, np.ndarray], captures: list[CaptureReference],
+                    limit: float | None) -> dict[str, Any] | None:
+    """The first capture of the run (autopilot.guidance.capture), None without one: when it began
+    and ended (run time, model s), the tracking after it (errors to the path itself), and the
+    time the commanded rudders spent at `limit` (rad) after it."""
+    if not captures:
+        return None
+    t, first = trace[sig.T], captures[0]
+    after = t >= first.end
+    rudder = np.maximum(np.abs(trace[sig.ALPHA_S_CMD]), np.abs(trace[sig.ALPHA_B_CMD]))
+    at_limit = after & (rudder >= (limit or np.inf) * (1.0 - 1e-12))
+    dt = metrics.step_lengths(t)
+    e_y = trace[sig.E_Y][after]
+    return {"planned": len(captures), "start_s": first.y.t0, "end_s": first.end,
+            "length_s": first.end - first.y.t0, "captured": bool(after.any()),
+            "e_y_rms_after": float(np.sqrt(np.mean(e_y * e_y))) if e_y.size else None,
+            "saturated_after_s": float(np.sum(dt[at_limit]))}
 
 
 def write_summary(path: Path, summary: dict[str, Any]) -> None:
@@ -53,6 +73,11 @@ def format_summary(s: dict[str, Any]) -> str:
     if units and (units["length_m"] != 1.0 or units["time_s"] != 1.0):
         lines.append(f"units             the model's: a length is L = {units['length_m']:g} m, a time L/U = "
                      f"{units['time_s']:.4g} s (so e_y is in L, times in L/U)")
+    c = s.get("capture")
+    if c:
+        after = "-" if c["e_y_rms_after"] is None else f"{c['e_y_rms_after']:.4g}"
+        lines.append(f"capture           {c['length_s']:.3g} s from run time {c['start_s']:.3g} s; "
+                     f"after it RMS e_y {after} m, {c['saturated_after_s']:.3g} s saturated")
     link = s.get("link")
     if link:
         lines.append("link              " + ", ".join(f"{k} {v}" for k, v in link.items()))
