@@ -3,8 +3,8 @@
 An input (a config, a tlog to replay) is opened without blocking (O_NONBLOCK: a FIFO returns at
 once instead of waiting for a writer) and checked on the open descriptor before a byte is read:
 a regular file (a symlink's target counts), at most a stated size (/dev/zero, a device or a
-huge file is refused without reading it). The same checks as the signing key's
-(link.wire.signing), without the owner-only mode.
+huge file is refused without reading it). A signing key (link.wire.signing) is read so too,
+owner-only besides.
 
 An output (a run directory, a recording, a tlog) that already exists is refused unless the
 program was given `--overwrite`: a second run never replaces a first one's files silently.
@@ -32,8 +32,10 @@ class OutputExistsError(ValueError):
     """An output that exists already, without --overwrite."""
 
 
-def read_regular(path: Path | str, what: str, max_bytes: int = MAX_CONFIG_BYTES) -> bytes:
-    """The bytes of a regular file of at most `max_bytes`, checked before it is read."""
+def read_regular(path: Path | str, what: str, max_bytes: int = MAX_CONFIG_BYTES,
+                 private: bool = False) -> bytes:
+    """The bytes of a regular file of at most `max_bytes`, checked before it is read; with
+    `private`, refused when group or others may read or write it (a signing key, as ssh does)."""
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
     except OSError as e:
@@ -43,6 +45,10 @@ def read_regular(path: Path | str, what: str, max_bytes: int = MAX_CONFIG_BYTES)
         if not stat.S_ISREG(st.st_mode):
             kind = next((name for test, name in _KINDS if test(st.st_mode)), "not a regular file")
             raise InputFileError(f"{what} {path} is {kind}, not a regular file")
+        if private and st.st_mode & (stat.S_IRWXG | stat.S_IRWXO):
+            mode = stat.S_IMODE(st.st_mode)
+            raise InputFileError(f"{what} {path} is accessible by others (mode {mode:04o}); "
+                                 f"run: chmod 600 {path}")
         if st.st_size > max_bytes:
             raise InputFileError(f"{what} {path} is too large ({st.st_size} bytes, at most {max_bytes})")
         data = _read_at_most(fd, max_bytes + 1)  # +1: a file that grew since fstat is seen

@@ -57,7 +57,6 @@ import hmac
 import logging
 import os
 import secrets
-import stat
 import threading
 import weakref
 from collections.abc import Iterator
@@ -66,7 +65,7 @@ from pathlib import Path
 from typing import Any
 
 from link.program.clock import WALL, Clock
-from link.program.files import open_private
+from link.program.files import InputFileError, open_private, read_regular
 
 KEY_LEN = 32
 SIGNATURE_BLOCK_LEN = 13  # link id (1), timestamp (6), signature (6)
@@ -101,45 +100,13 @@ def key_from_passphrase(passphrase: str) -> bytes:
     return hashlib.sha256(passphrase.encode("utf-8")).digest()
 
 
-_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
-          (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
-
-
 def _read_private(path: Path, what: str) -> bytes:
-    """A small owner-only regular file, checked on the open descriptor before it is read.
-
-    O_NONBLOCK: opening a FIFO returns at once (a blocking open would wait for a writer).
-    """
+    """A small owner-only regular file, checked on the open descriptor before it is read
+    (link.program.files.read_regular: O_NONBLOCK, so opening a FIFO returns at once)."""
     try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
-    except OSError as e:
-        raise SigningError(f"cannot read {what} {path}: {e.strerror or e}") from None
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            kind = next((name for test, name in _KINDS if test(st.st_mode)), "not a regular file")
-            raise SigningError(f"{what} {path} is {kind}, not a regular file")
-        if st.st_mode & (stat.S_IRWXG | stat.S_IRWXO):
-            mode = stat.S_IMODE(st.st_mode)
-            raise SigningError(f"{what} {path} is accessible by others (mode {mode:04o}); "
-                               f"run: chmod 600 {path}")
-        if st.st_size > MAX_KEY_FILE_BYTES:
-            raise SigningError(f"{what} {path} is too large ({st.st_size} bytes, at most "
-                               f"{MAX_KEY_FILE_BYTES})")
-        chunks, size = [], 0
-        while size <= MAX_KEY_FILE_BYTES:  # at most the bound (+1, to see a file that grew)
-            chunk = os.read(fd, MAX_KEY_FILE_BYTES + 1 - size)
-            if not chunk:
-                break
-            chunks.append(chunk)
-            size += len(chunk)
-    except OSError as e:
-        raise SigningError(f"cannot read {what} {path}: {e.strerror or e}") from None
-    finally:
-        os.close(fd)
-    if size > MAX_KEY_FILE_BYTES:
-        raise SigningError(f"{what} {path} is too large (more than {MAX_KEY_FILE_BYTES} bytes)")
-    return b"".join(chunks)
+        return read_regular(path, what, MAX_KEY_FILE_BYTES, private=True)
+    except InputFileError as e:
+        raise SigningError(str(e)) from None
 
 
 def read_key(path: Path | str) -> bytes:
