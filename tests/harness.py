@@ -52,6 +52,16 @@ class Pair:
     def summary(self) -> dict[str, Any]:
         return json.loads((self.ap_dir / "summary.json").read_text())
 
+    def autopilot_ends(self, since: float, timeout: float = 30.0) -> tuple[int, float, str]:
+        """The autopilot's exit code, the seconds from `since` (time.monotonic) to its exit and
+        its stderr; then the vehicle, left running, is stopped."""
+        code = self.ap.wait(timeout=timeout)
+        after = time.monotonic() - since
+        err = self.ap_err.rest()
+        self.sim.terminate()
+        self.sim.wait(timeout=timeout)
+        return code, after, err
+
     def vehicle_summary(self) -> dict[str, Any]:
         return json.loads((self.dir / "vehicle.json").read_text())
 

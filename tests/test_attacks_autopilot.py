@@ -199,12 +199,7 @@ def test_a_spoofed_disarm_ends_the_run_with_exit_3(tmp_path, pair, vehicle_liste
     vport = p.port if vehicle_listens else p.vehicle_port()
     p.ap_err.wait_for("run time 1.000", timeout=30)
     intrude(tmp_path, vport, [_spoofed_disarm()], listen=0.0)
-    sent_at = time.monotonic()
-    code = p.ap.wait(timeout=30)
-    noticed_after = time.monotonic() - sent_at
-    err = p.ap_err.rest()
-    p.sim.terminate()
-    p.sim.wait(timeout=30)
+    code, noticed_after, err = p.autopilot_ends(since=time.monotonic())
     vehicle = p.vehicle_summary()
     print(f"\nspoofed disarm ({'vehicle' if vehicle_listens else 'autopilot'} listens): exit {code} "
           f"{noticed_after:.2f} s after; vehicle refused {vehicle['refused'].get('disarmed', 0)} commands "

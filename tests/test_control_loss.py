@@ -57,12 +57,7 @@ def test_a_spoofed_mode_change_ends_the_run_with_exit_3(tmp_path, pair):
     vport = p.vehicle_port()
     p.ap_err.wait_for("run time 1.000", timeout=30)
     report = intrude(tmp_path, vport, [_spoofed_gcs_mode(MANUAL_PX4)], listen=0.3)
-    sent_at = time.monotonic()
-    code = p.ap.wait(timeout=30)
-    noticed_after = time.monotonic() - sent_at
-    err = p.ap_err.rest()
-    p.sim.terminate()
-    p.sim.wait(timeout=30)
+    code, noticed_after, err = p.autopilot_ends(since=time.monotonic())
     control = p.summary()["safety"].get("control", {})
     print(f"\nspoofed DO_SET_MODE MANUAL ({report['sent']} datagram): autopilot exit {code} "
           f"{noticed_after:.2f} s after; rudder commands sent {control.get('sent', 0)}, accepted "
