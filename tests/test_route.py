@@ -82,7 +82,7 @@ def test_a_planned_track_s_rates_are_its_own(loop):
     tr, h = loop.track, 1e-6
     for t in np.linspace(0.005, tr.end - 0.02, 40):
         lo, hi, mid = tr.sample(t - h), tr.sample(t + h), tr.sample(t)
-        _, _, xdot, ydot, xdd, ydd, _, r, rdot = mid
+        _, _, xdot, ydot, xdd, ydd, _, r, rdot, _ = mid
         diffs = [(hi[i] - lo[i]) / (2 * h) for i in (0, 1, 2, 3, 6, 7)]
         # the Hermite cubics' own rates differ from eqs (8)-(11) at their values by O(GRID^2)
         assert diffs == pytest.approx([xdot, ydot, xdd, ydd, r, rdot], abs=1e-4)
@@ -185,7 +185,7 @@ def test_the_lawnmower_over_udp_in_lockstep_is_the_co_simulation_s(tmp_path):
     assert max(r["overshoot"].values()) <= 0.2 and r["saturated_on_legs_s"] == 0.0 and r["replans"] == 0
     counts = rrd_row_counts(tmp_path / "autopilot.rrd")
     assert {"map/route", "map/route/waypoints"} <= rrd_static_paths(tmp_path / "autopilot.rrd")
-    assert counts["map/plan"] == r["manoeuvres"] == 5  # one per turn
+    assert counts["map/plan"] == r["manoeuvres"] == 6  # the start's (quicker than its capture), one per turn
     assert counts["events"] >= r["events"] and counts["map/planned"] == counts["map/actual"] > 100
 
 

@@ -182,3 +182,15 @@ def test_the_default_study_keeps_its_control_period():
     args = command.parser().parse_args([])
     assert args.dt == 1e-3 and args.starts == 0  # --dt is also the vehicle's (plant.dt): untouched
     assert command.parser().parse_args(["--starts", "5"]).starts_dt == starts.STARTS_DT == 0.01
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("index", [22, 26])
+def test_a_start_whose_manoeuvre_the_model_error_spoilt_is_captured(index):
+    """Seed 1's draws 22 and 26 (a model +/-30 % off, FL at lambda = 5): flown as trajectories in
+    time, their manoeuvres fell behind, the sway channel saturated on the lag, and the re-plans
+    cycled until the deadline. Followed as paths, both are captured, and held unsaturated."""
+    draw = starts.draws(index + 1, seed=1)[index]
+    out = starts.evaluate(starts.STARTS_CASES[1], draw)
+    assert out["outcome"] == "captured"  # by the deadline, 4 x Dubins + 20 L/U
+    assert out["saturated_percent"] == 0.0 and out["e_y_rms"] < 0.01  # L, over 100 L/U after capture

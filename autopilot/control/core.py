@@ -157,10 +157,11 @@ class AutopilotCore:
         self._alpha = (alpha_s, alpha_b)
         e_y, e_psi = local.y - ref.y_d, local.psi - ref.psi_d
         nav.note(meas, dt, self.saturated)
+        off = abs(nav.off_track) if nav.manoeuvre is not None else abs(e_y)
         # a manoeuvre may saturate in its turns (the rudders' lag): only errors re-plan it
         turning = nav.manoeuvre is not None
         self._saturated_for = self._saturated_for + dt if self.saturated and not turning else 0.0
-        if self._saturated_for >= REPLAN_SATURATED or abs(e_y) > LOST[0] or abs(e_psi) > LOST[1]:
+        if self._saturated_for >= REPLAN_SATURATED or off > LOST[0] or abs(e_psi) > LOST[1]:
             reason = "saturated" if self._saturated_for >= REPLAN_SATURATED else "errors grew"
             if nav.replan(meas, reason):
                 self._saturated_for = 0.0

@@ -42,6 +42,10 @@ CURRENT_STEP = 0.02  # model speed: a change of the current estimate that moves 
 FAR = 1e9  # model lengths: the open end of the last leg
 LEAD_SEARCH, LEAD_STEPS = 4.0, 801  # model lengths: the leads a turn back is tried at (0.01 L apart)
 AHEAD_TOLERANCE = (0.05, math.radians(2.0), 0.02)  # L, rad, rad per model s: a turn planned ahead is flown
+LOOKAHEAD = 1.5  # L: the line-of-sight distance a manoeuvre's cross-track error is steered out over
+ABEAM_STEP = 0.5  # model s: the most the point abeam moves off the manoeuvre's clock in a step
+ABEAM_SNAP = 1e-6  # model s: a move of the point abeam smaller than this is noise (the total is re-measured)
+QUICK = 5.0  # model s: a capture longer than this is weighed against a manoeuvre, the quicker flown
 NEAR = (0.05, math.radians(3.0))  # cross-track (L), heading (rad): a start the law takes up unplanned
 
 
@@ -89,6 +93,8 @@ class Navigator:
         self._planned_at: float | None = None
         self._side = 0.0  # the side of the target leg's line the turn onto it began on
         self._ahead: mv.Manoeuvre | None = None  # the next turn, planned on the leg
+        self.off_track = 0.0  # L: the vehicle's cross-track error from the manoeuvre's path (right +)
+        self._lag = 0.0  # model s: how far the manoeuvre's point abeam of the vehicle is behind its clock
         self._crab_current = (0.0, 0.0)
         self.done = False
 
@@ -180,15 +186,32 @@ class Navigator:
         if self._planned_at is None:
             self.replan(meas, "start")
         elif self.manoeuvre is not None:
-            if meas.t >= self.manoeuvre.track.end:
+            # followed as a path, a manoeuvre's drift is steered out (_follow); the current
+            # estimate wanders while the vehicle turns (the model's error is read as current),
+            # and a re-plan on each move would flip the turns
+            if meas.t - self._lag >= self.manoeuvre.track.end:
                 self._join(meas, "settled on the leg")
-            elif self._crab_moved() and meas.t - self._planned_at >= REPLAN_GAP:
-                self._fly_onto(meas, "the current moved")  # the drift it planned with was wrong
         elif self._turn_due(meas):
             self._turn(meas)
         elif self._crab_moved() and meas.t - self._planned_at >= REPLAN_GAP:
             self._join(meas, "the current moved")
-        return self.sample(meas.t)
+        return self.reference(meas.t) if self.manoeuvre is None else self._follow(meas)
+
+    def _abeam(self, meas: Measurement) -> float:
+        """The manoeuvre's time whose point is abeam of the vehicle: the last one moved on by the
+        step, then one Newton step along the track's velocity. The manoeuvre is followed as a path,
+        not a clock: a lag along it, which a working frame turned 45 deg shows the sway channel as
+        cross-track error (the costliest to remove), is none."""
+        assert self.manoeuvre is not None
+        tr = self.manoeuvre.track
+        s = meas.t - self._lag
+        x, y, xdot, ydot = tr.sample(s)[:4]
+        ds = ((meas.x - x) * xdot + (meas.y - y) * ydot) / max(xdot * xdot + ydot * ydot, 1e-12)
+        if abs(ds) < ABEAM_SNAP:  # the noise of the wire's float32 positions: ignored, so that the
+            ds = 0.0  # track's rudder level, held over each grid step, does not flicker at a grid point
+        s = min(max(s + min(max(ds, -ABEAM_STEP), ABEAM_STEP), float(tr.ts[0])), tr.end)
+        self._lag = meas.t - s
+        return s
 
     def note(self, meas: Measurement, dt: float, saturated: bool) -> None:
         """After a step: how far past the leg it is joining the vehicle is (from the side it
@@ -200,16 +223,26 @@ class Navigator:
             c = float(self.target.line.across(meas.x, meas.y))
             p.overshoot[self.leg] = max(p.overshoot.get(self.leg, 0.0), -self._side * c)
 
-    def sample(self, t: float) -> ReferenceSample:
-        if self.manoeuvre is None:
-            return self.reference(t)
-        x, y, xdot, ydot, xdd, ydd, psi, r, rdot = self.manoeuvre.track.sample(t)
+    def _follow(self, meas: Measurement) -> ReferenceSample:
+        """The manoeuvre's reference for `meas`, in its working frame: followed as a path. Its
+        point abeam of the vehicle gives the heading, yaw rate and sway acceleration; the sway
+        channel holds the plan's sway speed from the vehicle's own position (a sway position error
+        of 0.1 L would ask lambda^2 0.1 = 2.5 L/s^2 at lambda = 5, far past what the rudders
+        give), and the cross-track error from the path is steered out by heading, line-of-sight
+        over LOOKAHEAD."""
+        assert self.manoeuvre is not None
+        x, y, xdot, ydot, xdd, ydd, psi, r, rdot, v = self.manoeuvre.track.sample(self._abeam(meas))
         if abs(psi - self.frame.theta) > SWITCH:
             self.frame = Frame(psi, x, y)
+        course = math.atan2(ydot, xdot)
+        self.off_track = -(meas.x - x) * math.sin(course) + (meas.y - y) * math.cos(course)
         th = self.frame.theta
         c, s = math.cos(th), math.sin(th)
-        return ReferenceSample(-(x - self.frame.n0) * s + (y - self.frame.e0) * c, -xdot * s + ydot * c,
-                               -xdd * s + ydd * c, psi - th, r, rdot)
+        local = self.frame.of(meas)
+        vc_side = -self.current[0] * math.sin(meas.psi) + self.current[1] * math.cos(meas.psi)
+        ydot_d = local.ydot - (meas.v - vc_side - v) * math.cos(local.psi)  # the plan's sway
+        return ReferenceSample(local.y, ydot_d, -xdd * s + ydd * c,
+                               psi - th - math.atan(self.off_track / LOOKAHEAD), r, rdot)
 
     def replan(self, meas: Measurement, reason: str) -> bool:
         """A new reference from the vehicle's state onto the leg it is joining; False when one
@@ -244,6 +277,10 @@ class Navigator:
             except ReferenceError:  # on the line already, the errors left to the law; else a manoeuvre
                 near = abs(local.y) < NEAR[0] and abs(local.psi - crab) < NEAR[1]
                 plan = LineReference(crab) if near else None
+            if isinstance(plan, capture.CaptureReference) and plan.end - meas.t > QUICK:
+                m = self._manoeuvre_onto(meas, reason)
+                if m.track.end < plan.end:
+                    return self._fly(meas, reason, m)
             if plan is not None:
                 self.frame, self.reference, self.manoeuvre = frame, plan, None
                 self._planned(meas.t, (f"capture of leg {leg.index} ({reason}): cross-track "
@@ -254,6 +291,11 @@ class Navigator:
         self._fly_onto(meas, reason)
 
     def _fly_onto(self, meas: Measurement, reason: str, plan: mv.Plan | None = None) -> None:
+        self._fly(meas, reason, self._manoeuvre_onto(meas, reason, plan))
+
+    def _manoeuvre_onto(self, meas: Measurement, reason: str, plan: mv.Plan | None = None) -> mv.Manoeuvre:
+        """The manoeuvre from the vehicle's state onto the leg it is joining: `plan`'s shape
+        flown from here where it still lands, else the quickest (autopilot.guidance.manoeuvre)."""
         leg = self.target
         vc_side = -self.current[0] * math.sin(meas.psi) + self.current[1] * math.cos(meas.psi)
         start = mv.Start(meas.t, meas.x, meas.y, meas.v - vc_side, meas.r, meas.psi)
@@ -261,7 +303,11 @@ class Navigator:
         if m is None or abs(float(leg.line.across(m.track.x[-1], m.track.y[-1]))) > mv.LAND:
             turn = reason == "turn" or self._side != 0.0  # between legs: no swinging past the next
             m = self._onto(start, leg, self.current, mv.OVERSHOOT if turn else math.inf)
-        self.manoeuvre = m
+        return m
+
+    def _fly(self, meas: Measurement, reason: str, m: mv.Manoeuvre) -> None:
+        leg = self.target
+        self.manoeuvre, self._lag = m, 0.0
         self.frame = Frame(meas.psi, meas.x, meas.y)
         self.progress.manoeuvres += 1
         self._planned(meas.t, f"manoeuvre onto leg {leg.index} ({reason}): "
@@ -314,6 +360,7 @@ class Navigator:
             tr = ahead.track
             t0 = meas.t - past / self.pilot.u
             self.manoeuvre = dataclasses.replace(ahead, track=dataclasses.replace(tr, ts=tr.ts + t0))
+            self._lag = 0.0
             self.frame = Frame(meas.psi, meas.x, meas.y)
             self.progress.manoeuvres += 1
             self._planned(meas.t, f"turn onto leg {j} (planned on the leg before): "

@@ -173,7 +173,7 @@ class Track:
         return self.flight.current
 
     def sample(self, t: float) -> tuple[float, ...]:
-        """x, y, xdot, ydot, xdd, ydd, psi, r, rdot at run time `t` (clamped to the track): v, r,
+        """x, y, xdot, ydot, xdd, ydd, psi, r, rdot, v at run time `t` (clamped to the track): v, r,
         psi and the position by cubic Hermite between the grid's values and their exact rates
         (the level held over the step), the rates of eqs (8)-(11) from those."""
         ts, xs, ys, ps, vs, rs, levels = self._rows
@@ -196,7 +196,7 @@ class Track:
         x = hermite(xs[k], xs[k + 1], g0[0], g1[0])
         y = hermite(ys[k], ys[k + 1], g0[1], g1[1])
         xdot, ydot, xdd, ydd = flight.rates(v, r, psi, a)
-        return x, y, xdot, ydot, xdd, ydd, psi, r, flight.accelerations(v, r, a)[1]
+        return x, y, xdot, ydot, xdd, ydd, psi, r, flight.accelerations(v, r, a)[1], v
 
 
 Target = Callable[[tuple[float, float, float], float, float, float], float | None]
