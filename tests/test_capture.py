@@ -8,6 +8,7 @@ tracked in the co-simulation, which equals a lockstep run over UDP step for step
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -15,8 +16,8 @@ import pytest
 
 from autopilot.config import Settings
 from autopilot.guidance import capture as c
-from autopilot.guidance.demand import demand
-from autopilot.guidance.reference import FLYABLE_REFERENCE, INSIDE_REFERENCE, ReferenceError
+from autopilot.guidance.demand import demand, demand_of
+from autopilot.guidance.reference import FLYABLE_REFERENCE, INSIDE_REFERENCE, LineReference, ReferenceError
 from autopilot.study.cosim import run, tables_for
 from link.description.coefficients import PAPER
 
@@ -136,3 +137,18 @@ def test_the_summary_says_when_the_capture_ended_and_what_came_after():
     assert capture_summary(held, core.captures, 0.4)["saturated_after_s"] == pytest.approx(
         0.01 * after.sum(), rel=1e-9)
     assert capture_summary(trace, [], None) is None  # no capture: none said
+
+
+@pytest.mark.parametrize("vc_e", [0.05, 0.07, 0.09])
+def test_a_capture_onto_the_crab_counts_the_current_across(vc_e):
+    """Holding the line at the crab -asin(vc_e / u) needs no sway through the water, and so no
+    rudder; a demand taken in still water reads that heading as sway held by the rudders, and
+    refuses a capture 0.11 L off (what the starts' strong cross currents met)."""
+    crab = -math.asin(vc_e)
+    start = c.Start(0.0, -0.11, 0.0, crab + 0.007, 0.0)
+    with pytest.raises(ReferenceError):
+        c.plan(LineReference(crab), start, AUTHORITY)
+    ref = c.plan(LineReference(crab), start, dataclasses.replace(AUTHORITY, vc_e=vc_e))
+    assert ref(ref.end).y_d == 0.0 and ref(ref.end).psi_d == pytest.approx(crab, abs=1e-12)
+    held = demand_of(np.array([list(ref(ref.end))] * 3), PAPER, 0.01, vc_e=vc_e)
+    assert max(held.angle) == pytest.approx(0.0, abs=1e-12)  # rad: the crab holds on neutral rudders

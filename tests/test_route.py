@@ -80,7 +80,8 @@ def loop() -> mv.Manoeuvre:
 
 def test_a_planned_track_s_rates_are_its_own(loop):
     tr, h = loop.track, 1e-6
-    for t in np.linspace(0.005, tr.end - 0.02, 40):
+    # off the grid's points, where the level held over each step (and so rdot, xdd, ydd) jumps
+    for t in np.floor(np.linspace(0.0, tr.end - 0.02, 40) / mv.GRID) * mv.GRID + 0.37 * mv.GRID:
         lo, hi, mid = tr.sample(t - h), tr.sample(t + h), tr.sample(t)
         _, _, xdot, ydot, xdd, ydd, _, r, rdot, _ = mid
         diffs = [(hi[i] - lo[i]) / (2 * h) for i in (0, 1, 2, 3, 6, 7)]
@@ -92,7 +93,8 @@ def test_a_plan_lands_on_its_line_inside_the_rudders_fraction(loop):
     tr, line = loop.track, loop.line
     assert abs(line.across(tr.x[-1], tr.y[-1])) < 0.02  # model lengths: the capture takes the rest
     assert abs(tr.psi[-1] - loop.heading) < math.radians(0.5) and abs(tr.r[-1]) < 0.01
-    assert loop.heading == pytest.approx(-math.asin(0.05), abs=1e-12)  # the crab of the 0.05 cross current
+    crab = math.remainder(loop.heading + math.asin(0.05), 2.0 * math.pi)  # of the 0.05 cross current
+    assert crab == pytest.approx(0.0, abs=1e-12)  # a whole turn aside: the heading is continuous
     assert np.max(np.abs(tr.a)) <= PILOT.amp + 1e-12  # each rudder |a e| <= 0.6 of 0.4 rad
     assert np.max(np.abs(np.diff(tr.a))) / mv.GRID <= PILOT.rate + 1e-9  # and 0.6 of 2 rad/s
 
@@ -185,7 +187,7 @@ def test_the_lawnmower_over_udp_in_lockstep_is_the_co_simulation_s(tmp_path):
     assert max(r["overshoot"].values()) <= 0.2 and r["saturated_on_legs_s"] == 0.0 and r["replans"] == 0
     counts = rrd_row_counts(tmp_path / "autopilot.rrd")
     assert {"map/route", "map/route/waypoints"} <= rrd_static_paths(tmp_path / "autopilot.rrd")
-    assert counts["map/plan"] == r["manoeuvres"] == 6  # the start's (quicker than its capture), one per turn
+    assert counts["map/plan"] == r["manoeuvres"] == 5  # one per turn
     assert counts["events"] >= r["events"] and counts["map/planned"] == counts["map/actual"] > 100
 
 
@@ -200,3 +202,13 @@ def test_a_turn_back_in_real_time(tmp_path):
     r = s["route"]
     assert r["complete"] and r["reached"] >= 3 and max(r["nearest"][1:]) < 0.5
     assert max(r["overshoot"].values()) <= 0.2 and r["saturated_on_legs_s"] == 0.0
+
+
+def test_a_settled_turn_of_the_table_stays_where_it_settled():
+    """The table flies every turn at once and freezes each where it settles: its position is
+    no farther than the time it took at the speed u (in still water), and a turn of zero took
+    none. (The flight's step once added in place, and a settled turn ran on to the slowest's end.)"""
+    tab = mv.turn_table(PILOT)
+    assert np.all(np.hypot(tab.x, tab.y) <= PILOT.u * tab.time * (1.0 + 1e-9) + 1e-12)
+    still = np.abs(tab.dpsi) < mv.SETTLED[0]
+    assert still.any() and np.all(tab.x[still] == 0.0) and np.all(tab.y[still] == 0.0)

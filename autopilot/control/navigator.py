@@ -45,7 +45,8 @@ AHEAD_TOLERANCE = (0.05, math.radians(2.0), 0.02)  # L, rad, rad per model s: a 
 LOOKAHEAD = 1.5  # L: the line-of-sight distance a manoeuvre's cross-track error is steered out over
 ABEAM_STEP = 0.5  # model s: the most the point abeam moves off the manoeuvre's clock in a step
 ABEAM_SNAP = 1e-6  # model s: a move of the point abeam smaller than this is noise (the total is re-measured)
-QUICK = 5.0  # model s: a capture longer than this is weighed against a manoeuvre, the quicker flown
+QUICK = (0.5, 5.0)  # L, model s: a capture this far off and longer is weighed against a manoeuvre
+# (nearer, a manoeuvre is a loop), the quicker flown
 NEAR = (0.05, math.radians(3.0))  # cross-track (L), heading (rad): a start the law takes up unplanned
 
 
@@ -273,11 +274,14 @@ class Navigator:
         if abs(local.psi - crab) < CHART:
             start = capture.Start(meas.t, local.y, local.ydot, local.psi, local.r)
             try:
-                plan: Reference | None = capture.plan(LineReference(crab), start, self.authority)
+                across = -self.current[0] * math.sin(leg.course) + self.current[1] * math.cos(leg.course)
+                authority = dataclasses.replace(self.authority, vc_e=across)
+                plan: Reference | None = capture.plan(LineReference(crab), start, authority)
             except ReferenceError:  # on the line already, the errors left to the law; else a manoeuvre
                 near = abs(local.y) < NEAR[0] and abs(local.psi - crab) < NEAR[1]
                 plan = LineReference(crab) if near else None
-            if isinstance(plan, capture.CaptureReference) and plan.end - meas.t > QUICK:
+            slow = isinstance(plan, capture.CaptureReference) and plan.end - meas.t > QUICK[1]
+            if slow and abs(local.y) > QUICK[0]:
                 m = self._manoeuvre_onto(meas, reason)
                 if m.track.end < plan.end:
                     return self._fly(meas, reason, m)

@@ -130,19 +130,21 @@ class CaptureReference:
 @dataclass(frozen=True, slots=True)
 class Authority:
     """What the capture may ask: `fraction` of the angle limit (rad) and of the rate limit
-    (rad per model s), on the law's model of the plant, at speed u (model units)."""
+    (rad per model s), on the law's model of the plant, at speed u, in a current vc_e across
+    the path (model units)."""
 
     plant: Coefficients
     limit: float
     rate_limit: float | None = None
     fraction: float = 0.6
     u: float = 1.0
+    vc_e: float = 0.0  # model speed: the current across the path (a crab holds no sway through the water)
 
     def admits(self, reference: CaptureReference, start: float, duration: float) -> bool:
         """Its demand over [start, start + duration) is inside, and its heading on the chart."""
         dt = max(DEMAND_DT, duration / DEMAND_SAMPLES)
         ts = start + dt * np.arange(round(duration / dt))
-        d = demand_of(reference.samples(ts), self.plant, dt, u=self.u)
+        d = demand_of(reference.samples(ts), self.plant, dt, u=self.u, vc_e=self.vc_e)
         angle, rate = d.fraction(self.limit, self.rate_limit or math.inf)
         return angle <= self.fraction and rate <= self.fraction and d.heading <= math.pi / 2 - PSI_MARGIN
 

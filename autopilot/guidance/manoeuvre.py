@@ -140,9 +140,9 @@ class Flight:
         xd0, yd0, xa0, ya0 = self.rates(v, r, psi, a)
         xd1, yd1, xa1, ya1 = self.rates(*nxt, a)
         h = GRID
-        x += h / 2 * (xd0 + xd1) + h * h / 12 * (xa0 - xa1)
-        y += h / 2 * (yd0 + yd1) + h * h / 12 * (ya0 - ya1)
-        return nxt, x, y
+        # new arrays, not in place: the turn table keeps a settled turn's position as it was
+        return (nxt, x + h / 2 * (xd0 + xd1) + h * h / 12 * (xa0 - xa1),
+                y + h / 2 * (yd0 + yd1) + h * h / 12 * (ya0 - ya1))
 
 
 @dataclass(frozen=True, slots=True)
