@@ -194,3 +194,21 @@ def test_a_start_whose_manoeuvre_the_model_error_spoilt_is_captured(index):
     out = starts.evaluate(starts.STARTS_CASES[1], draw)
     assert out["outcome"] == "captured"  # by the deadline, 4 x Dubins + 20 L/U
     assert out["saturated_percent"] == 0.0 and out["e_y_rms"] < 0.01  # L, over 100 L/U after capture
+
+
+@pytest.mark.slow
+def test_a_leg_is_held_at_the_true_crab_on_neutral_rudders_with_the_model_off():
+    """Seed 1's draw 6 (a model +/-30 % off, a 0.09 U current): FL alone holds the line with a
+    steady heading error (0.5 deg from the crab) on held rudders and sliding. With the leg's
+    trim and the crab of the current estimate as it converges, it settles where the truth says
+    a line is held: the heading -asin(vc_e / u), no sway, the rudders neutral."""
+    draw = starts.draws(7, seed=1)[6]
+    sim = CoSimulation(starts.tables(starts.STARTS_CASES[1], draw, starts.STARTS_DT))
+    for _ in range(round(150.0 / starts.STARTS_DT)):
+        sim.step()
+    _, y, psi, v, _ = sim.plant.x[:5]
+    row = sim.core.last
+    assert abs(y) < 1e-4 and abs(v) < 1e-4  # L, U
+    assert math.remainder(psi - starts.crab(starts.SURGE_U, draw.vc_ne[1]), 2 * math.pi) == pytest.approx(
+        0.0, abs=math.radians(0.01))
+    assert max(abs(row.alpha_s_cmd), abs(row.alpha_b_cmd)) < 1e-3  # rad

@@ -44,6 +44,8 @@ LEAD_SEARCH, LEAD_STEPS = 4.0, 801  # model lengths: the leads a turn back is tr
 AHEAD_TOLERANCE = (0.05, math.radians(2.0), 0.02)  # L, rad, rad per model s: a turn planned ahead is flown
 LOOKAHEAD = 1.5  # L: the line-of-sight distance a manoeuvre's cross-track error is steered out over
 ABEAM_STEP = 0.5  # model s: the most the point abeam moves off the manoeuvre's clock in a step
+TRIM_GAIN = 0.5  # per model s: the leg's integral action on the law's steady errors
+TRIM_MAX = (0.05, math.radians(2.0))  # L, rad: the most the trim moves the leg's reference
 ABEAM_SNAP = 1e-6  # model s: a move of the point abeam smaller than this is noise (the total is re-measured)
 QUICK = (0.5, 5.0)  # L, model s: a capture this far off and longer is weighed against a manoeuvre
 # (nearer, a manoeuvre is a loop), the quicker flown
@@ -94,6 +96,8 @@ class Navigator:
         self._planned_at: float | None = None
         self._side = 0.0  # the side of the target leg's line the turn onto it began on
         self._ahead: mv.Manoeuvre | None = None  # the next turn, planned on the leg
+        self.trim = [0.0, 0.0]  # L, rad: taken off the leg's y_d and psi_d (note)
+        self._untrimmed: ReferenceSample | None = None  # the leg's reference this step, once captured
         self.off_track = 0.0  # L: the vehicle's cross-track error from the manoeuvre's path (right +)
         self._lag = 0.0  # model s: how far the manoeuvre's point abeam of the vehicle is behind its clock
         self._crab_current = (0.0, 0.0)
@@ -194,9 +198,25 @@ class Navigator:
                 self._join(meas, "settled on the leg")
         elif self._turn_due(meas):
             self._turn(meas)
-        elif self._crab_moved() and meas.t - self._planned_at >= REPLAN_GAP:
+        elif self._crab_moved() and not self._captured(meas.t) and meas.t - self._planned_at >= REPLAN_GAP:
             self._join(meas, "the current moved")
-        return self.reference(meas.t) if self.manoeuvre is None else self._follow(meas)
+        return self._leg(meas.t) if self.manoeuvre is None else self._follow(meas)
+
+    def _leg(self, t: float) -> ReferenceSample:
+        """The leg's reference at t, trimmed once its capture has ended: on a model that is off,
+        a law with no integral holds the line with steady errors (FL, +/-30 %: some 0.5 deg of
+        heading and 1e-3 L), which the trim, integrated from them in note(), takes out."""
+        if not self._captured(t):
+            self._untrimmed = None
+            return self.reference(t)
+        # the crab of the current estimate as it is now, rather than as it was planned with
+        crab = mv.crab(self.target.course, self.current, self.pilot.u)
+        self._untrimmed = ReferenceSample(0.0, 0.0, 0.0, crab, 0.0, 0.0)
+        return ReferenceSample(-self.trim[0], 0.0, 0.0, crab - self.trim[1], 0.0, 0.0)
+
+    def _captured(self, t: float) -> bool:
+        """On a leg, its capture's reference has ended (the line itself from here)."""
+        return self.manoeuvre is None and t >= getattr(self.reference, "end", -math.inf)
 
     def _abeam(self, meas: Measurement) -> float:
         """The manoeuvre's time whose point is abeam of the vehicle: the last one moved on by the
@@ -214,9 +234,14 @@ class Navigator:
         self._lag = meas.t - s
         return s
 
-    def note(self, meas: Measurement, dt: float, saturated: bool) -> None:
-        """After a step: how far past the leg it is joining the vehicle is (from the side it
-        came from), and saturation off the manoeuvres."""
+    def note(self, meas: Measurement, local: Measurement, dt: float, saturated: bool) -> None:
+        """After a step (`local`: meas in self.frame): how far past the leg it is joining the
+        vehicle is (from the side it came from), saturation off the manoeuvres, and the trim's
+        integral of the errors from the leg's own reference (held while saturated)."""
+        ref = self._untrimmed
+        if ref is not None and self.manoeuvre is None and not saturated:
+            for i, e in enumerate((local.y - ref.y_d, local.psi - ref.psi_d)):
+                self.trim[i] = min(max(self.trim[i] + TRIM_GAIN * e * dt, -TRIM_MAX[i]), TRIM_MAX[i])
         p = self.progress
         if saturated and self.manoeuvre is None:
             p.saturated_on_legs += dt
@@ -311,7 +336,7 @@ class Navigator:
 
     def _fly(self, meas: Measurement, reason: str, m: mv.Manoeuvre) -> None:
         leg = self.target
-        self.manoeuvre, self._lag = m, 0.0
+        self.manoeuvre, self._lag, self.trim = m, 0.0, [0.0, 0.0]
         self.frame = Frame(meas.psi, meas.x, meas.y)
         self.progress.manoeuvres += 1
         self._planned(meas.t, f"manoeuvre onto leg {leg.index} ({reason}): "
@@ -364,7 +389,7 @@ class Navigator:
             tr = ahead.track
             t0 = meas.t - past / self.pilot.u
             self.manoeuvre = dataclasses.replace(ahead, track=dataclasses.replace(tr, ts=tr.ts + t0))
-            self._lag = 0.0
+            self._lag, self.trim = 0.0, [0.0, 0.0]
             self.frame = Frame(meas.psi, meas.x, meas.y)
             self.progress.manoeuvres += 1
             self._planned(meas.t, f"turn onto leg {j} (planned on the leg before): "
