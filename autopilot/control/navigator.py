@@ -265,7 +265,7 @@ class Navigator:
         th = self.frame.theta
         c, s = math.cos(th), math.sin(th)
         local = self.frame.of(meas)
-        vc_side = -self.current[0] * math.sin(meas.psi) + self.current[1] * math.cos(meas.psi)
+        vc_side = mv.current_across(self.current, meas.psi)
         ydot_d = local.ydot - (meas.v - vc_side - v) * math.cos(local.psi)  # the plan's sway
         return ReferenceSample(local.y, ydot_d, -xdd * s + ydd * c,
                                psi - th - math.atan(self.off_track / LOOKAHEAD), r, rdot)
@@ -299,8 +299,8 @@ class Navigator:
         if abs(local.psi - crab) < CHART:
             start = capture.Start(meas.t, local.y, local.ydot, local.psi, local.r)
             try:
-                across = -self.current[0] * math.sin(leg.course) + self.current[1] * math.cos(leg.course)
-                authority = dataclasses.replace(self.authority, vc_e=across)
+                vc_e = mv.current_across(self.current, leg.course)
+                authority = dataclasses.replace(self.authority, vc_e=vc_e)
                 plan: Reference | None = capture.plan(LineReference(crab), start, authority)
             except ReferenceError:  # on the line already, the errors left to the law; else a manoeuvre
                 near = abs(local.y) < NEAR[0] and abs(local.psi - crab) < NEAR[1]
@@ -326,7 +326,7 @@ class Navigator:
         """The manoeuvre from the vehicle's state onto the leg it is joining: `plan`'s shape
         flown from here where it still lands, else the quickest (autopilot.guidance.manoeuvre)."""
         leg = self.target
-        vc_side = -self.current[0] * math.sin(meas.psi) + self.current[1] * math.cos(meas.psi)
+        vc_side = mv.current_across(self.current, meas.psi)
         start = mv.Start(meas.t, meas.x, meas.y, meas.v - vc_side, meas.r, meas.psi)
         m = None if plan is None else mv.fly_plan(start, leg.line, self.pilot, plan, self.current)
         if m is None or abs(float(leg.line.across(m.track.x[-1], m.track.y[-1]))) > mv.LAND:

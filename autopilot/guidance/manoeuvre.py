@@ -280,11 +280,16 @@ class Line:
         return (x - self.x) * np.cos(self.course) + (y - self.y) * np.sin(self.course)
 
 
+def current_across(current: tuple[float, float], heading: float) -> float:
+    """The (north, east) current's component across `heading` (rad), to its right: the sway it
+    adds over ground to a body on that heading, or the drift across a line on that course."""
+    return -current[0] * math.sin(heading) + current[1] * math.cos(heading)
+
+
 def crab(course: float, current: tuple[float, float], u: float) -> float:
     """The heading (rad, from `course`) that holds a line with no sway through the water:
     u sin psi + vc_across = 0 (eq 9 with v = 0)."""
-    across = -current[0] * math.sin(course) + current[1] * math.cos(course)
-    return -math.asin(max(-0.9, min(0.9, across / u)))
+    return -math.asin(max(-0.9, min(0.9, current_across(current, course) / u)))
 
 
 @dataclass(frozen=True, slots=True)
@@ -337,8 +342,7 @@ def _candidates(start: Start, line: Line, pilot: Pilot, final: float,
     the second turn starts (NaN: as soon as the first has settled)."""
     tab = turn_table(pilot)
     c0 = float(line.across(start.x, start.y))
-    vc_a = current[0] * math.cos(line.course) + current[1] * math.sin(line.course)
-    vc_c = -current[0] * math.sin(line.course) + current[1] * math.cos(line.course)
+    vc_c = current_across(current, line.course)
     found = []
     for direction in (1.0, -1.0):
         dpsi1 = direction * TAU * np.arange(0, LEVELS) / (LEVELS - 1)
@@ -366,7 +370,6 @@ def _candidates(start: Start, line: Line, pilot: Pilot, final: float,
             f = float(mid[k] + w * (mid[k + 1] - mid[k]))
             found.append((float(t1[k] + t2[k] + w * (t1[k + 1] + t2[k + 1] - t1[k] - t2[k])), f, math.nan,
                           f + math.remainder(final - f, TAU)))
-    del vc_a
     return found
 
 
