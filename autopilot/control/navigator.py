@@ -218,21 +218,22 @@ class Navigator:
         """On a leg, its capture's reference has ended (the line itself from here)."""
         return self.manoeuvre is None and t >= getattr(self.reference, "end", -math.inf)
 
-    def _abeam(self, meas: Measurement) -> float:
+    def _abeam(self, meas: Measurement) -> tuple[float, ...]:
         """The manoeuvre's time whose point is abeam of the vehicle: the last one moved on by the
         step, then one Newton step along the track's velocity. The manoeuvre is followed as a path,
         not a clock: a lag along it, which a working frame turned 45 deg shows the sway channel as
-        cross-track error (the costliest to remove), is none."""
+        cross-track error (the costliest to remove), is none. Its Track.sample."""
         assert self.manoeuvre is not None
         tr = self.manoeuvre.track
         s = meas.t - self._lag
-        x, y, xdot, ydot = tr.sample(s)[:4]
+        sample = tr.sample(s)
+        x, y, xdot, ydot = sample[:4]
         ds = ((meas.x - x) * xdot + (meas.y - y) * ydot) / max(xdot * xdot + ydot * ydot, 1e-12)
         if abs(ds) < ABEAM_SNAP:  # the noise of the wire's float32 positions: ignored, so that the
-            ds = 0.0  # track's rudder level, held over each grid step, does not flicker at a grid point
+            return sample  # track's rudder level, held over each grid step, does not flicker at a grid point
         s = min(max(s + min(max(ds, -ABEAM_STEP), ABEAM_STEP), float(tr.ts[0])), tr.end)
         self._lag = meas.t - s
-        return s
+        return tr.sample(s)
 
     def note(self, meas: Measurement, local: Measurement, dt: float, saturated: bool) -> None:
         """After a step (`local`: meas in self.frame): how far past the leg it is joining the
@@ -257,7 +258,7 @@ class Navigator:
         give), and the cross-track error from the path is steered out by heading, line-of-sight
         over LOOKAHEAD."""
         assert self.manoeuvre is not None
-        x, y, xdot, ydot, xdd, ydd, psi, r, rdot, v = self.manoeuvre.track.sample(self._abeam(meas))
+        x, y, xdot, ydot, xdd, ydd, psi, r, rdot, v = self._abeam(meas)
         if abs(psi - self.frame.theta) > SWITCH:
             self.frame = Frame(psi, x, y)
         course = math.atan2(ydot, xdot)
