@@ -122,6 +122,13 @@ def open_telemetry(args: argparse.Namespace, run_dir: Path) -> Telemetry:
     return tel
 
 
+# The autopilot polls for datagrams that have been coming within 10 busy waits (2 ms), after
+# its command and after other datagrams (Endpoint's patience): at 1 kHz a state comes 0.9 ms
+# after the command, and sleeping through that doubled the p99 state-to-command latency; at
+# 50 Hz (19 ms) the wait sleeps, which took 1.3 % of a core off (tests/benchmarks/cpu.py).
+PATIENCE = (10.0, 10.0)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
 
@@ -135,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
             check_output(args.tlog, args.overwrite)
         settings.wait.apply()  # before the link opens: a refusal leaves nothing behind
         with Endpoint(args.connect, args.system, args.component, tlog=args.tlog, signing=signing_from(args),
-                      faults=settings.faults, stop=stop, wait=settings.wait) as link:
+                      faults=settings.faults, stop=stop, wait=settings.wait, patience=PATIENCE) as link:
             if args.dry_run:  # nothing recorded, nothing armed
                 from autopilot.recording.rerun_stream import (
                     Telemetry as NoRecording,  # (rerun's import: only now)

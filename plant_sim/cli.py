@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import sys
 from pathlib import Path
 
@@ -23,6 +24,14 @@ from plant_sim.model.plant import Plant
 # PX4 SITL's convention (ROMFS px4-rc.mavlink): the offboard API link sends to 14540, the
 # ground station's to 14550 (QGroundControl and MAVProxy listen there).
 DEFAULT_LINKS = ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")
+
+
+# The vehicle polls after a state only for a controller that answers within the busy wait (a
+# lockstep one): a real-time autopilot's command comes 0.4-0.9 ms after a 50 Hz state, and
+# polling for it ran on the autopilot's sibling core through its step (autopilot CPU 0.55x
+# without, tests/benchmarks/cpu.py). It polls after every other datagram, as it did: sleeping
+# there raised the p99 state-to-command latency at 1 kHz by 1.5x.
+PATIENCE = (math.inf, 1.0)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -66,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         with contextlib.ExitStack() as links:
             link = links.enter_context(Endpoint(urls[0], args.system, args.component, tlog=args.tlog,
                                                 signing=signing, faults=settings.faults, stop=stop,
-                                                wait=settings.wait))
+                                                wait=settings.wait, patience=PATIENCE))
             gcs = tuple(links.enter_context(Endpoint(url, args.system, args.component, stop=stop))
                         for url in urls[1:])
             vehicle = Vehicle(settings.vehicle, Plant(settings.plant), link, gcs_links=gcs,

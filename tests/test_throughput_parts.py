@@ -9,6 +9,7 @@ import os
 import shutil
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import pytest
@@ -16,7 +17,7 @@ import pytest
 from autopilot.recording.rerun_stream import Telemetry
 from link.program.clock import SimClock
 from link.wire import messages as m
-from link.wire.endpoint import BUSY_WAIT_MAX_LOOKS, Endpoint, WaitConfig
+from link.wire.endpoint import BUSY_WAIT_MAX_LOOKS, PROBE_EVERY, Endpoint, WaitConfig
 from plant_sim.firmware.timing import StepTiming
 from tests.procs import free_port
 from tests.recordings import tlog_messages
@@ -128,3 +129,72 @@ def test_the_send_queue_sends_at_most_one_signal_a_call_and_loses_nothing(tmp_pa
     tables = read_temporal(path)
     for i, n in enumerate(names):
         assert scalar_values(tables[f"/{n}"]) == [float(k + i) for k in range(95)]
+
+
+class _CueClock(SimClock):
+    """A SimClock that tells a waiting thread when it is first read after `cue()`: the moment a
+    receive begins its wait, so that the answer can be made to come `lag` s of this clock later."""
+
+    __slots__ = ("_armed", "read")
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._armed = False
+        self.read = threading.Event()
+
+    def cue(self) -> None:
+        self.read.clear()
+        self._armed = True
+
+    def now(self) -> float:
+        if self._armed:
+            self._armed = False
+            self.read.set()
+        return self.t
+
+
+def _waits_polled(patience: tuple[float, float] | None, lags: list[float]) -> list[bool]:
+    """For each lag, one command sent and its answer waited for, the answer sent `lag` s (of a
+    simulated clock) after the wait began: whether that wait polled before it slept."""
+    clock, port = _CueClock(), free_port()
+    extra = {} if patience is None else {"patience": patience}
+    polled: list[bool] = []
+    with Endpoint(f"udpin:127.0.0.1:{port}", 1, 191, clock=clock, **extra) as ap, \
+            Endpoint(f"udpout:127.0.0.1:{port}", 1, 1) as vehicle:
+        vehicle.send(m.Heartbeat(12, 3))
+        assert ap.receive(5.0)  # the peer known (udpin answers where it heard from)
+        busy_poll = ap.busy_poll
+
+        def counted(until: float) -> list[m.Received]:
+            polled[-1] = True
+            return busy_poll(until)
+
+        ap.busy_poll = counted  # type: ignore[method-assign]
+        for lag in lags:
+            def answer(lag: float = lag) -> None:
+                assert clock.read.wait(5.0), "the receive never began its wait"
+                clock.advance(lag)
+                vehicle.send(m.Heartbeat(12, 3))
+
+            ap.send(m.Heartbeat(6, 8))
+            polled.append(False)
+            clock.cue()
+            peer = threading.Thread(target=answer)
+            peer.start()
+            got = ap.receive(5.0)
+            peer.join(10.0)
+            assert [type(r.msg) for r in got] == [m.Heartbeat]
+    return polled
+
+
+def test_a_wait_sleeps_through_a_peer_that_answers_late_and_polls_again_when_it_is_quick():
+    """With the autopilot's patience (10 busy waits: 2 ms), a peer whose answers come 5 ms after
+    each command is waited for asleep once most of the recent waits were that long, but for a
+    probe one wait in PROBE_EVERY; answers back within the busy wait bring the polling back."""
+    slow, quick = 5e-3, 0.0
+    polled = _waits_polled((10.0, 10.0), [slow] * 60 + [quick] * 20)
+    assert all(polled[:8])  # a peer not yet known to be slow: polled for, as before
+    settled = polled[30:60]
+    assert 1 <= sum(settled) <= len(settled) // PROBE_EVERY + 1  # the probes only
+    assert all(polled[64:])  # quick again: polled for again within a few answers
+    assert all(_waits_polled(None, [slow] * 40))  # by default every wait polls, as before

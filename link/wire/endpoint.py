@@ -37,6 +37,17 @@ MAX_DATAGRAM_BYTES = 4096  # MAVLink 2 frames are at most 280 bytes; a bigger da
 # A busy wait looks at the socket at most this often (each look is a select() with timeout 0,
 # about 1 us): a clock that does not move (a test's SimClock) still ends it.
 BUSY_WAIT_MAX_LOOKS = 20_000
+# A wait skips its polling where the peer's datagrams have mostly been coming later than the
+# busy wait times the endpoint's `patience` (none by default): where over SLOW_WAITS of the
+# recent waits (a moving average over about 1/SLOW_WEIGHT) lasted that long, as for a
+# real-time vehicle's next state, which comes most of a period after the command that
+# answered the last. One wait in PROBE_EVERY polls still, so that a peer grown quick again is
+# seen without the sleeper's wake-up in the way. Waits right after a send and waits with
+# nothing sent since the last datagram are counted apart, each with its own patience: a
+# state in two messages comes in a burst, and its answer later.
+SLOW_WAITS = 0.75
+SLOW_WEIGHT = 0.125
+PROBE_EVERY = 16
 
 
 @dataclass(frozen=True, slots=True)
@@ -48,7 +59,9 @@ class WaitConfig:
     that was polling, and a bare UDP ping-pong ran at 9,000 round trips/s sleeping against
     130,000 polling (tests/benchmarks/bench_throughput.py measures both). So a wait first
     polls for `busy_wait` wall us, then sleeps: a lockstep peer answers within that and pays
-    no wake-up; a peer slower than that costs at most `busy_wait` of CPU per wait.
+    no wake-up. A peer that keeps answering later than that (a real-time vehicle) is waited
+    for asleep (SLOW_WAITS), so that it costs no polling at all, where polling first cost
+    `busy_wait` of CPU per wait (1.3 % of a core at 50 Hz).
     """
 
     busy_wait: float = opt(200.0, "poll this long for the peer's next datagram before sleeping "
@@ -130,7 +143,8 @@ class Endpoint:
 
     def __init__(self, url: str, system: int, component: int, tlog: Path | str | None = None,
                  signing: SigningConfig | None = None, faults: FaultSpec | None = None,
-                 clock: Clock = WALL, stop: Stop | None = None, wait: WaitConfig | None = None) -> None:
+                 clock: Clock = WALL, stop: Stop | None = None, wait: WaitConfig | None = None,
+                 patience: tuple[float, float] = (math.inf, math.inf)) -> None:
         if not (1 <= system <= 255 and 1 <= component <= 255):  # 0 is the broadcast id (own_id)
             raise ValueError(f"system and component ids must be 1-255, got {system}, {component}")
         self.url, self.clock = url, clock
@@ -148,6 +162,8 @@ class Endpoint:
         self.signing = signing is not None
         self.stop = stop
         self.busy_wait_s = (wait or WaitConfig()).busy_wait_s
+        # a wait this long found the peer slow: after a datagram, after a send (SLOW_WAITS)
+        self._slow_s = [x * self.busy_wait_s if self.busy_wait_s > 0 else math.inf for x in patience]
         self._stop: Stop | _NoStop = _NO_STOP if stop is None else stop
         if stop is not None:
             stop.at_safe_points()  # a program's endpoint: stop between steps, not inside one
@@ -159,6 +175,9 @@ class Endpoint:
         peer_sock = getattr(self.raw, "peer_sock", None)
         self._quiet_fd = peer_sock.fileno() if peer_sock is not None else self.raw.fileno()
         self._also: list[int] = []  # other endpoints' fds a wait wakes for (wake_with)
+        self._sent_last = False  # the last thing done was a send (no datagram since)
+        self._slow = [0.0, 0.0]  # share of waits answered late (SLOW_WAITS): after a datagram, a send
+        self._waits = 0
 
     def wake_with(self, other: Endpoint) -> None:
         """A wait of this endpoint also ends when `other` has something to read (a program with
@@ -189,6 +208,7 @@ class Endpoint:
         data = self.codec.encode(msg)
         self.transport.write(data)
         self.sent += 1
+        self._sent_last = True
         if self.tlog is not None:
             self.tlog.write(data)
 
@@ -231,6 +251,8 @@ class Endpoint:
                 out.extend(got)
         self.received_datagrams += n
         self._flooded = self.flood_dropped != dropped
+        if out:
+            self._sent_last = False
         return out
 
     def wait(self, timeout: float) -> bool:
@@ -265,15 +287,30 @@ class Endpoint:
             self.tlog.flush()  # nothing to do but wait: the records of the step just done go now
         if timeout <= 0:
             return out
-        if self.busy_wait_s > 0:
-            start = self.clock.now()
+        start = self.clock.now()
+        after_send = int(self._sent_last)
+        if self.busy_wait_s > 0 and self._polls_pay(after_send):
             out = self.busy_poll(start + min(self.busy_wait_s, timeout))
             if out:
+                self._answered(after_send, self.clock.now() - start, True)
                 return out
             timeout -= self.clock.now() - start
         if self.wait(timeout):
             out = self.poll()
+        self._answered(after_send, self.clock.now() - start, bool(out))
         return out
+
+    def _polls_pay(self, after_send: int) -> bool:
+        """Whether this wait polls before it sleeps: unless the peer has mostly been answering
+        such waits much later than the busy wait (SLOW_WAITS), and this is not a probe."""
+        self._waits += 1
+        return self._slow[after_send] <= SLOW_WAITS or self._waits % PROBE_EVERY == 0
+
+    def _answered(self, after_send: int, waited: float, got: bool) -> None:
+        slow = waited > self._slow_s[after_send]
+        if got or slow:  # a short wait that timed out says nothing of the peer
+            f = self._slow[after_send]
+            self._slow[after_send] = f + ((1.0 if slow else 0.0) - f) * SLOW_WEIGHT
 
     def receive_by(self, deadline: float) -> list[Received]:
         """What arrives before the clock reaches `deadline`, returning at the first arrival or
