@@ -47,6 +47,7 @@ from autopilot.guidance.capture import Authority
 from autopilot.guidance.demand import demand
 from autopilot.guidance.los import AlosGains
 from autopilot.guidance.manoeuvre import Pilot
+from autopilot.guidance.mission import to_route as mission_route
 from autopilot.guidance.reference import REFERENCES, ReferenceError, ReferenceName
 from autopilot.guidance.route import DEFAULT_RADIUS_L, Route, Waypoint
 from autopilot.guidance.route import load as load_route
@@ -56,6 +57,8 @@ from link.config.options import OptionError, Options, Section, Table, build, opt
 from link.description.coefficients import PAPER, Coefficients, overridden
 from link.description.rudders import RUDDERS, Rudders
 from link.description.scale import DT_RANGE_MODEL_S, SCALE, Scale
+from link.mission import MissionFileError
+from link.mission import load as load_mission
 from link.program.files import InputFileError
 from link.wire.endpoint import WAIT, WaitConfig
 from link.wire.faults import FAULTS, FaultSpec, faults_from
@@ -244,6 +247,8 @@ class RunConfig:
                                "the path inside the rudders' authority (auto: when they are limited)")
     waypoints: str | None = opt(None, "a route to fly instead of --reference: a CSV (north,east[,radius]) "
                                 "or TOML ([[waypoint]]) file, metres in the local frame")
+    mission: str | None = opt(None, "a mission to fly instead of --reference: a QGroundControl .plan or "
+                              "a QGC WPL 110 .waypoints file (the run ends when its last item is reached)")
     dt: float = opt(1e-3, "nominal control period (lockstep, and the first step)", "model s")
     transient: float = opt(2.0, "run time excluded from the steady metrics", "model s")
 
@@ -294,12 +299,13 @@ class Settings:
         is asked for (a run with --capture off may still fly it saturated, as a study does).
         A route needs the rudders' limits to plan its turns inside, and a file that reads."""
         a = self.authority()
-        if self.run.waypoints is not None:
+        given = self.route_option()
+        if given is not None:
             if self.control.controller is ControllerKind.ALOS:
-                raise OptionError("--waypoints is flown by the navigator's legs and turns; --controller alos "
+                raise OptionError(f"{given} is flown by the navigator's legs and turns; --controller alos "
                                   "follows --reference line by itself")
             if a is None:
-                raise OptionError("--waypoints needs limited rudders to plan its turns inside "
+                raise OptionError(f"{given} needs limited rudders to plan its turns inside "
                                   "(--rudders realistic, or --rudder-limit), and --capture auto or on")
             self.route()
             return
@@ -347,12 +353,18 @@ class Settings:
     def route(self) -> Route | None:
         """The route flown (model lengths): the waypoints file's, or the line of --reference line
         (open-ended) where a capture is on; None for the paper's references."""
-        if self.run.waypoints is not None:
-            try:
-                metres = load_route(self.run.waypoints, DEFAULT_RADIUS_L * self.scale.length)
+        radius = DEFAULT_RADIUS_L * self.scale.length
+        try:
+            if self.run.waypoints is not None:
+                return load_route(self.run.waypoints, radius).scaled(self.scale.length)
+            if self.run.mission is not None:
+                try:
+                    metres = mission_route(load_mission(self.run.mission), radius)
+                except ReferenceError as e:
+                    raise OptionError(f"mission file {self.run.mission}: {e}") from None
                 return metres.scaled(self.scale.length)
-            except (ReferenceError, InputFileError) as e:
-                raise OptionError(str(e)) from None
+        except (ReferenceError, InputFileError, MissionFileError) as e:
+            raise OptionError(str(e)) from None
         if self.run.reference is ReferenceName.LINE and self.authority() is not None:
             return Route((Waypoint(0.0, 0.0, DEFAULT_RADIUS_L), Waypoint(FAR, 0.0, DEFAULT_RADIUS_L)))
         return None
@@ -362,7 +374,13 @@ class Settings:
         if route is None or authority is None:
             return None
         pilot = Pilot.inside(authority.plant, authority.limit, authority.rate_limit, MANOEUVRE_FRACTION)
-        return Navigator(route, pilot, authority, open_end=self.run.waypoints is None)
+        return Navigator(route, pilot, authority, open_end=self.route_option() is None)
+
+    def route_option(self) -> str | None:
+        """The option that gives a route file (--waypoints or --mission), None for neither."""
+        if self.run.waypoints is not None and self.run.mission is not None:
+            raise OptionError("--waypoints and --mission each give the route: give one")
+        return "--waypoints" if self.run.waypoints is not None else "--mission" if self.run.mission else None
 
     def authority(self) -> Authority | None:
         """What a capture may ask of the rudders, None when there is no capture."""

@@ -28,7 +28,8 @@ from plant_sim import config as vehicle_config
 from plant_sim.firmware.flavor import FLAVORS
 
 TEXT_CANDIDATES = {"--rules": ["VL,M,S,M,VL"],  # a text option's valid non-default values
-                   "--waypoints": ["docs/routes/lawnmower-2L.csv"]}
+                   "--waypoints": ["docs/routes/lawnmower-2L.csv"],
+                   "--mission": ["docs/missions/line-and-back.waypoints"]}
 
 
 def _candidates(leaf: Leaf) -> list[object]:

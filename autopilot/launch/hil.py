@@ -88,6 +88,7 @@ def plan(args: argparse.Namespace) -> Plan:
     # Lockstep: the vehicle's time is the run's, so it stops at the same duration. Real time:
     # the autopilot's run starts when it first controls, later than the vehicle's; the vehicle
     # runs until the autopilot disarms it at the end, as a launcher's vehicle should.
+    # A route file's run ends at its last waypoint: the vehicle ends with the disarm.
     vehicle_table = dict(sim.get("vehicle", {}))
     lockstep = vehicle_config.Settings.from_tables(sim).vehicle.mode is Mode.LOCKSTEP
     profile = autopilot.actuator.actuator
@@ -96,6 +97,8 @@ def plan(args: argparse.Namespace) -> Plan:
                           f"which --actuator {profile} has not; use --mode realtime or --actuator target")
     refuse_mismatch(profile, flavor)
     vehicle_table.update({"duration": autopilot.loop.duration} if lockstep else {"until_disarmed": True})
+    if autopilot.run.mission is not None or autopilot.run.waypoints is not None:
+        vehicle_table["until_disarmed"] = True  # a route's run ends at its last waypoint, maybe before
     sim = {**sim, "vehicle": vehicle_table}
     return Plan(sim, ap, vehicle_config.Settings.from_tables(sim), autopilot)
 

@@ -121,7 +121,9 @@ class ControlLoop:
 
     @property
     def done(self) -> bool:
-        return self.t >= self.end
+        """Past --duration, or a route file's last waypoint passed (its mission complete)."""
+        nav = self.core.navigator
+        return self.t >= self.end or (nav is not None and nav.done and not nav.open_end)
 
     # --- connection and arming (the session) ----------------------------------------------
     def wait_for_vehicle(self) -> tuple[int, int]:

@@ -1,0 +1,166 @@
+"""Issue 23, mission files: QGroundControl plans and QGC WPL 110 waypoints files as routes in the
+local frame, the items a vehicle in the horizontal plane cannot fly refused in one line, and a
+mission flown by two processes over UDP to its last item."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from autopilot.config import Settings
+from autopilot.guidance import mission as gm
+from autopilot.guidance import route as rt
+from link import mission as mf
+from link.config.options import OptionError
+from tests import procs
+
+REALISTIC = {"limit": 0.4, "rate_limit": 2.0, "time_constant": 0.1}
+WGS84_A, WGS84_F = 6378137.0, 1 / 298.257223563
+
+
+def _plan(items: list[dict], home: list[float] | None = (47.0, 8.0, 0.0)) -> str:  # type: ignore[assignment]
+    mission: dict = {"items": items, "version": 2}
+    if home is not None:
+        mission["plannedHomePosition"] = list(home)
+    return json.dumps({"fileType": "Plan", "version": 1, "mission": mission})
+
+
+def _item(command: int = 16, frame: int = 3, params: list | None = None) -> dict:
+    return {"type": "SimpleItem", "command": command, "frame": frame,
+            "params": params if params is not None else [0, 0, 0, None, 47.001, 8.0, 10]}
+
+
+def test_the_example_plan_is_the_lawnmower_route_of_the_csv():
+    """Two descriptions of one survey agree: the plan's geodetic items, mapped about its home,
+    are the CSV's north and east (metres) to a millimetre, the home first."""
+    flown = gm.to_route(mf.load("docs/missions/lawnmower.plan"), 0.5)
+    csv = rt.load("docs/routes/lawnmower-2L.csv", 0.5)
+    assert len(flown.waypoints) == len(csv.waypoints) == 12
+    for a, b in zip(flown.waypoints, csv.waypoints, strict=True):
+        assert math.hypot(a.north - b.north, a.east - b.east) < 1e-3
+        assert a.radius == b.radius == 0.5
+
+
+def test_the_example_waypoints_file_goes_out_across_and_home():
+    """Item 0 is home (ArduPilot's); the return to launch is a last leg back to it."""
+    m = mf.load("docs/missions/line-and-back.waypoints")
+    assert m.home == (47.0, 8.0, 0.0) and [i.command for i in m.items] == [16, 16, 20]
+    w = gm.to_route(m, 0.5).waypoints
+    assert [(round(p.north, 3), round(p.east, 3)) for p in w] == [(0, 0), (40, 0), (40, -4), (0, 0)]
+
+
+def test_a_latitude_step_is_the_meridian_arc():
+    """Known answer: 0.001 deg north of 47 deg N is the WGS84 meridian radius of curvature
+    times the angle, M = a (1 - e^2) / (1 - e^2 sin^2 phi)^1.5, to a centimetre (the arc's
+    own curvature over 111 m is under a millimetre); a step east is the prime vertical's
+    radius N cos(phi) times the angle."""
+    e2 = WGS84_F * (2 - WGS84_F)
+    phi = math.radians(47.0005)
+    meridian = WGS84_A * (1 - e2) / (1 - e2 * math.sin(phi) ** 2) ** 1.5
+    north = gm.to_route(mf.Mission((mf.MissionItem(1, 16, 3, (0, 0, 0, 0, 47.001, 8.0, 0)),),
+                                   (47.0, 8.0, 0.0)), 0.5).waypoints[1]
+    assert north.north == pytest.approx(meridian * math.radians(0.001), abs=0.01)
+    assert abs(north.east) < 1e-6
+    prime = WGS84_A / math.sqrt(1 - e2 * math.sin(math.radians(47.0)) ** 2)
+    east = gm.to_route(mf.Mission((mf.MissionItem(1, 16, 0, (0, 0, 0, 0, 47.0, 8.001, 0)),),
+                                  (47.0, 8.0, 0.0)), 0.5).waypoints[1]
+    assert east.east == pytest.approx(prime * math.cos(math.radians(47.0)) * math.radians(0.001), abs=0.01)
+
+
+def test_local_items_and_acceptance_radii():
+    """MAV_FRAME_LOCAL_NED items are metres already, and need no home; param2 is the radius."""
+    m = mf.parse_plan(_plan([_item(frame=1, params=[0, 2.5, 0, 0, 10.0, -3.0, 0]),
+                             _item(frame=1, params=[0, 0, 0, 0, 10.0, 5.0, 0])], home=None))
+    w = gm.to_route(m, 0.5).waypoints
+    assert [(p.north, p.east, p.radius) for p in w] == [(0, 0, 0.5), (10, -3, 2.5), (10, 5, 0.5)]
+
+
+@pytest.mark.parametrize(("items", "home", "message"), [
+    ([_item(178, 2, [1, 2, -1, 0, 0, 0, 0])], (47, 8, 0),
+     r"^item 0 \(MAV_CMD_DO_CHANGE_SPEED\): the vehicle holds its speed"),
+    ([_item(), _item(17)], (47, 8, 0),
+     r"^item 1 \(MAV_CMD_NAV_LOITER_UNLIM\): a hold circle is not flown yet"),
+    ([_item(22)], (47, 8, 0), r"^item 0 \(MAV_CMD_NAV_TAKEOFF\): not an item this vehicle flies"),
+    ([_item(), _item(20, 2, [0] * 7), _item()], (47, 8, 0),
+     r"^item 2 comes after the return to launch at item 1, and would never be flown"),
+    ([_item(params=[5, 0, 0, 0, 47.001, 8.0, 0])], (47, 8, 0),
+     r"^item 0 \(MAV_CMD_NAV_WAYPOINT\): a hold of 5 s"),
+    ([_item()], None,
+     r"^item 0 \(MAV_CMD_NAV_WAYPOINT\): a latitude and longitude, but the mission gives no home"),
+    ([_item(frame=2)], (47, 8, 0), r"^item 0 \(MAV_CMD_NAV_WAYPOINT\): frame 2 is not a position"),
+    ([_item(params=[0, 0, 0, 0, 91.0, 8.0, 0])], (47, 8, 0), r"latitude 91.0 or longitude 8.0 out of range"),
+    ([_item(params=[0, 0, 0, 0, 47.0, 8.0, 0])], (47, 8, 0), r"waypoints 0 and 1 are the same point"),
+])
+def test_items_a_horizontal_vehicle_cannot_fly_are_refused_with_their_index(items, home, message):
+    m = mf.parse_plan(_plan(items, home))
+    with pytest.raises(rt.RouteError, match=message):
+        gm.to_route(m, 0.5)
+
+
+@pytest.mark.parametrize(("text", "plan", "message"), [
+    ("{", True, r"^not JSON"),
+    ('{"fileType": "Mission"}', True, r'^not a QGroundControl plan'),
+    ('{"fileType": "Plan", "mission": {}}', True, r"^no mission\.items"),
+    (_plan([{"type": "ComplexItem", "complexItemType": "survey"}]), True,
+     r"^item 0: a survey is not a MAVLink item"),
+    (_plan([_item(params=[0, 0, 0])]), True, r"^item 0: 7 params expected"),
+    (_plan([_item(params=[0, 0, 0, "x", 1, 2, 3])]), True, r"^item 0: param4 'x' is not a number"),
+    (_plan([_item(command=-1)]), True, r"^item 0: command -1 is not an integer 0-65535"),
+    (_plan([_item()], home=[47, 8]), True,
+     r"^plannedHomePosition: \[latitude, longitude, altitude\] expected"),
+    ("QGC WPL 120\n", False, r'^not a waypoints file: a first line "QGC WPL 110" expected'),
+    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47\t8\t0\n", False, r"^line 2: 12 fields expected, got 11"),
+    ("QGC WPL 110\n1\t1\t0\t16\t0\t0\t0\t0\t47\t8\t0\t1\n", False, r"^line 2: index 1, expected 0"),
+    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\tnan\t8\t0\t1\n", False, r"^item 0 \(home\): latitude nan"),
+    ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47\t8\t0\t1\n1\t0\t3\t16\t0\t0\t0\tinf\t47\t8\t0\t1\n", False,
+     r"^line 3: param4 is infinite"),
+])
+def test_a_file_that_is_not_a_mission_is_refused_in_one_line(text, plan, message):
+    with pytest.raises(mf.MissionFileError, match=message):
+        mf.parse_plan(text) if plan else mf.parse_wpl(text)
+
+
+def test_a_mission_is_a_route_option_like_waypoints(tmp_path):
+    """--mission needs limited rudders as --waypoints does, not both at once, and a bad file is
+    refused before anything starts, with the file's name."""
+    base = {"rudders": REALISTIC}
+    s = Settings.from_tables({**base, "run": {"mission": "docs/missions/line-and-back.waypoints"}})
+    assert s.navigator() is not None and not s.navigator().open_end
+    with pytest.raises(OptionError, match=r"^--mission needs limited rudders"):
+        Settings.from_tables({"run": {"mission": "docs/missions/lawnmower.plan"}})
+    with pytest.raises(OptionError, match=r"^--waypoints and --mission each give the route: give one"):
+        Settings.from_tables({**base, "run": {"mission": "docs/missions/lawnmower.plan",
+                                              "waypoints": "docs/routes/lawnmower-2L.csv"}})
+    (tmp_path / "speed.plan").write_text(_plan([_item(), _item(178, 2, [1, 2, -1, 0, 0, 0, 0])]))
+    with pytest.raises(OptionError, match=r"^mission file .*speed\.plan: item 1 \(MAV_CMD_DO_CHANGE_SPEED\)"):
+        Settings.from_tables({**base, "run": {"mission": str(tmp_path / "speed.plan")}})
+    with pytest.raises(OptionError, match=r"^cannot read mission file .*missing\.plan"):
+        Settings.from_tables({**base, "run": {"mission": str(tmp_path / "missing.plan")}})
+
+
+@pytest.mark.slow
+def test_a_bad_mission_ends_the_autopilot_with_one_line(tmp_path):
+    (tmp_path / "takeoff.plan").write_text(_plan([_item(22)]))
+    proc = procs.run("autopilot", "--rudders", "realistic", "--mission", str(tmp_path / "takeoff.plan"),
+                     "--run-dir", str(tmp_path / "run"), timeout=120)
+    assert proc.returncode == 2
+    line = procs.one_line_error(proc.stderr, "auv-autopilot")
+    assert "takeoff.plan: item 0 (MAV_CMD_NAV_TAKEOFF): not an item this vehicle flies" in line
+
+
+@pytest.mark.slow
+def test_a_mission_flown_over_udp_ends_at_its_last_item(tmp_path):
+    """Two processes in lockstep: every waypoint of the line and back reached, and the run ends
+    (exit 0) when the return to launch is complete, long before --duration."""
+    proc = procs.run("autopilot.launch.hil", "--rudders", "realistic", "--dt", "0.01", "--duration", "300",
+                     "--mission", "docs/missions/line-and-back.waypoints", "--run-dir", str(tmp_path),
+                     timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads((tmp_path / "summary.json").read_text())
+    r = s["route"]
+    assert r["complete"] and r["reached"] == r["waypoints"] == 4 and r["farthest_passed"] < 0.5
+    assert max(r["overshoot"].values()) <= 0.2 and r["saturated_on_legs_s"] == 0.0
+    # the legs' length (40 + 4 + 40.2 L) at about U, and the turns: well short of the 300 s asked
+    assert 84.0 < s["steps"] * 0.01 < 150.0
