@@ -55,10 +55,10 @@ from autopilot.runtime.actuation import Actuation, ActuatorConfig
 from autopilot.runtime.loop import LoopConfig
 from link.config.options import OptionError, Options, Section, Table, build, opt
 from link.description.coefficients import PAPER, Coefficients, overridden
+from link.description.mission_files import MissionFileError
+from link.description.mission_files import load as load_mission
 from link.description.rudders import RUDDERS, Rudders
 from link.description.scale import DT_RANGE_MODEL_S, SCALE, Scale
-from link.mission import MissionFileError
-from link.mission import load as load_mission
 from link.program.files import InputFileError
 from link.wire.endpoint import WAIT, WaitConfig
 from link.wire.faults import FAULTS, FaultSpec, faults_from

@@ -12,8 +12,8 @@ import pytest
 from autopilot.config import Settings
 from autopilot.guidance import mission as gm
 from autopilot.guidance import route as rt
-from link import mission as mf
 from link.config.options import OptionError
+from link.description import mission_files as mf
 from tests import procs
 
 REALISTIC = {"limit": 0.4, "rate_limit": 2.0, "time_constant": 0.1}

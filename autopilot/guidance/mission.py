@@ -21,7 +21,7 @@ import logging
 import math
 
 from autopilot.guidance.route import MAX_METRES, Route, RouteError, Waypoint
-from link import mission as mf
+from link.description import mission_files as mf
 
 log = logging.getLogger(__name__)
 
