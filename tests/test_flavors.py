@@ -236,3 +236,45 @@ def test_ardupilot_servo_calibration_is_a_parameter_and_maps_pwm():
     rows = s.applied()
     assert np.all(rows[rows[:, 0] > 0.2 - EPS, 1] == 0.5) and np.all(rows[rows[:, 0] < 0.2 - EPS, 1] == 0.0)
     assert len(s.texts("refused SERVO1_TRIM: 800 <= min < trim < max")) == 1
+
+
+@pytest.mark.parametrize(("flavor", "given", "obeyed"), [
+    ("px4", None, {245, 255}),  # MAVSDK's and QGroundControl's ids, as PX4 takes either
+    ("generic", None, {255}),
+    ("ardupilot", None, {255}),  # SYSID_MYGCS
+    ("px4", "200,245", {200, 245}),
+    ("ardupilot", "245", {245}),
+])
+def test_the_ground_stations_that_may_arm(flavor, given, obeyed):
+    """An arm command from each of four system ids (the controller's 1 aside): ACCEPTED from the
+    flavor's ground stations (or --gcs-system's list), refused from every other, and disarmed
+    again between. Known answer: the sets above."""
+    cfg = VehicleConfig(mode="realtime", duration=1.0, flavor=flavor, gcs_system=given)
+    s = Scene(flavor, duration=1.0)
+    s.vehicle = Vehicle(cfg, Plant(PlantParams(dt=DT, rudders=Rudders(full_scale=0.5))), s.link, s.clock)
+    accepted = set()
+    for k, system in enumerate((200, 245, 254, 255)):
+        codec = PymavlinkCodec(system, 190)
+        arm = m.CommandLong(m.MAV_CMD_COMPONENT_ARM_DISARM, (1.0, *(0.0,) * 6))
+        disarm = m.CommandLong(m.MAV_CMD_COMPONENT_ARM_DISARM, (0.0, *(0.0,) * 6))
+        s.link.deliver(arm, 0.1 + 0.2 * k, codec=codec)
+        s.link.deliver(disarm, 0.2 + 0.2 * k, codec=codec)
+    s.vehicle.run()
+    acks = s.acks(m.MAV_CMD_COMPONENT_ARM_DISARM)
+    for k, system in enumerate((200, 245, 254, 255)):
+        result = next(r for t, r in acks if 0.1 + 0.2 * k <= t < 0.2 + 0.2 * k)
+        if result == m.MAV_RESULT_ACCEPTED:
+            accepted.add(system)
+    assert accepted == obeyed
+    assert s.vehicle.gate.gcs_system == min(obeyed)
+
+
+@pytest.mark.parametrize(("flavor", "given", "message"), [
+    ("px4", "245,x", r"--gcs-system must be ids 1-255, comma-separated, got '245,x'"),
+    ("px4", "0", r"--gcs-system must be up to 8 different ids 1-255, got '0'"),
+    ("px4", "245,245", r"different ids"),
+    ("ardupilot", "245,255", r"ardupilot takes one ground station id \(SYSID_MYGCS\)"),
+])
+def test_a_ground_station_list_that_cannot_be_is_refused(flavor, given, message):
+    with pytest.raises(ParameterError, match=message):
+        VehicleConfig(mode="realtime", flavor=flavor, gcs_system=given)

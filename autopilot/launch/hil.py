@@ -129,7 +129,7 @@ def commands(args: argparse.Namespace, p: Plan, run_dir: Path, port: int) -> tup
     ap = [sys.executable, "-m", "autopilot", "--connect", f"udpin:127.0.0.1:{port}",
           "--run-dir", str(run_dir), "--overwrite", *AUTOPILOT.argv(p.autopilot_tables)]
     if p.autopilot.actuator.actuator is Profile.RC_OVERRIDE:
-        ap += ["--system", str(p.vehicle.vehicle.gcs_system)]  # overrides count only from the GCS id
+        ap += ["--system", str(p.vehicle.vehicle.gcs_systems[0])]  # overrides count only from a GCS id
     if args.viewer:
         ap.append("--viewer")
     if args.no_recording:

@@ -63,9 +63,9 @@ Say = Callable[[int, str], None]
 
 class Gate:
     def __init__(self, link: Endpoint, controller: tuple[int, int], say: Say, report_interval: float,
-                 gcs_system: int = 255, links: list[Endpoint] | None = None) -> None:
+                 gcs_systems: tuple[int, ...] = (255,), links: list[Endpoint] | None = None) -> None:
         self.link, self.controller, self.say, self.report_interval = link, controller, say, report_interval
-        self.gcs_system = gcs_system
+        self.gcs_systems = gcs_systems
         self.links = links or [link]
         self.refused: Counter[str] = Counter()
         self._reported: dict[str, int] = {}
@@ -77,7 +77,16 @@ class Gate:
         return rx.system == self.controller[0] and rx.component == self.controller[1]
 
     def from_gcs(self, rx: m.Received) -> bool:
-        return rx.system == self.gcs_system
+        return rx.system in self.gcs_systems
+
+    @property
+    def gcs_system(self) -> int:
+        """The first ground station's id (the parameter's value); set: the only one."""
+        return self.gcs_systems[0]
+
+    @gcs_system.setter
+    def gcs_system(self, system: int) -> None:
+        self.gcs_systems = (system,)
 
     def addressed(self, rx: m.Received, component: bool = True) -> bool:
         """Whether a message is for this vehicle (its ids or broadcast); counted if not."""

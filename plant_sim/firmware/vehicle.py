@@ -61,6 +61,8 @@ _PARAM_MESSAGES = (m.ParamRequestList, m.ParamRequestRead, m.ParamSet)
 _ANSWERED = (m.Timesync, m.Ping, m.MissionRequestList)  # plant_sim.firmware.station.Station.answer
 
 
+MAX_GCS = 8  # ground stations' ids a vehicle takes commands from
+
 @dataclass(frozen=True, slots=True)
 class VehicleConfig:
     mode: Mode = opt(Mode.LOCKSTEP, "how the plant's time runs")
@@ -74,7 +76,9 @@ class VehicleConfig:
     failsafe_timeout: float | None = opt(None, "silence before the flavor's failsafe (generic: controller "
                                                "0.5; px4: setpoints 1; ardupilot: GCS 5)", "wall s")
     gcs_timeout: float | None = opt(None, "px4: ground-station silence before its warning (10)", "wall s")
-    gcs_system: int = opt(255, "system id of the ground station (arms, sets modes; ArduPilot's SYSID_MYGCS)")
+    gcs_system: str | None = opt(None, "system ids of the ground stations, comma-separated (they arm, set "
+                                 "modes and parameters); default: the flavor's (px4: 245,255, MAVSDK's and "
+                                 "QGroundControl's; others: 255; ardupilot takes one, its SYSID_MYGCS)")
     telemetry: TelemetryKind = opt(TelemetryKind.ODOMETRY, "the telemetry messages sent every step")
     telemetry_rate: float = opt(50.0, "rate of the secondary messages", "Hz of vehicle time")
     datum_lat: float = opt(47.0, "latitude of the local origin", "deg")
@@ -96,8 +100,7 @@ class VehicleConfig:
         object.__setattr__(self, "mode", Mode(self.mode))  # a name from code, checked like a flag
         object.__setattr__(self, "telemetry", TelemetryKind(self.telemetry))
         object.__setattr__(self, "flavor", FlavorName(self.flavor))  # a name from code, checked like a flag
-        if not 1 <= self.gcs_system <= 255:
-            raise ParameterError(f"gcs system id must be 1-255, got {self.gcs_system}")
+        self.gcs_systems  # noqa: B018  (checked now, one line at the start rather than at the first command)
         for name in ("speed", "lockstep_timeout", "lockstep_resend", "wait_timeout", "failsafe_timeout",
                      "gcs_timeout", "telemetry_rate", "report_interval"):
             value = getattr(self, name)
@@ -119,6 +122,26 @@ class VehicleConfig:
     @property
     def the_flavor(self) -> Flavor:
         return FLAVORS[self.flavor]
+
+    @property
+    def gcs_systems(self) -> tuple[int, ...]:
+        """The ground stations' system ids: --gcs-system's, or the flavor's. MAVSDK configured
+        as a ground station is 245 (its Mavsdk::Configuration; tests/test_mavsdk.py sees it),
+        QGroundControl 255 (its default MAVLink system id), and PX4 takes commands from either;
+        ArduPilot names one, SYSID_MYGCS."""
+        if self.gcs_system is None:
+            return (245, 255) if self.flavor == "px4" else (255,)
+        text = self.gcs_system
+        try:
+            ids = tuple(int(x) for x in text.split(","))
+        except ValueError:
+            raise ParameterError(f"--gcs-system must be ids 1-255, comma-separated, got {text!r}") from None
+        if not ids or not all(1 <= i <= 255 for i in ids) or len(set(ids)) != len(ids) or len(ids) > MAX_GCS:
+            raise ParameterError(f"--gcs-system must be up to {MAX_GCS} different ids 1-255, got {text!r}")
+        if self.flavor == "ardupilot" and len(ids) > 1:
+            raise ParameterError(f"--gcs-system: ardupilot takes one ground station id (SYSID_MYGCS), "
+                                 f"got {text!r}")
+        return ids
 
     @property
     def the_telemetry(self) -> TelemetryKind:
@@ -143,7 +166,7 @@ class Vehicle:
             self.publisher.add_link(link, {msg: self._every(hz) for msg, hz in GCS_RATES_HZ.items()})
             endpoint.wake_with(link)  # type: ignore[arg-type]
         self.gate = Gate(endpoint, (cfg.controller_system, cfg.controller_component), self.publisher.say,
-                         cfg.report_interval, cfg.gcs_system, [endpoint, *gcs_links])
+                         cfg.report_interval, cfg.gcs_systems, [endpoint, *gcs_links])
         self.state = VehicleState(mode=flavor.offboard if flavor.name == "generic" else flavor.hold,
                                   newest_us=self.publisher.stamp_us(plant.t))  # generic: offboard as always
         lockstep = cfg.mode is Mode.LOCKSTEP
