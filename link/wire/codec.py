@@ -522,6 +522,68 @@ def _dec_mission_count(pm: Any) -> m.MissionCount:
     return m.MissionCount(pm.count, pm.target_system, pm.target_component, pm.mission_type)
 
 
+def _enc_mission_request(r: m.MissionRequestInt) -> Values:
+    return (_int(r.target_system, U8), _int(r.target_component, U8), _int(r.seq, U16),
+            _int(r.mission_type, U8))
+
+
+def _dec_mission_request(pm: Any) -> m.MissionRequestInt:
+    return m.MissionRequestInt(pm.seq, pm.target_system, pm.target_component, pm.mission_type)
+
+
+def _enc_mission_item(i: m.MissionItemInt) -> Values:
+    return (_int(i.target_system, U8), _int(i.target_component, U8), _int(i.seq, U16), _int(i.frame, U8),
+            _int(i.command, U16), _int(i.current, U8), _int(i.autocontinue, U8), *i.params,
+            _int(i.x, I32), _int(i.y, I32), i.z, _int(i.mission_type, U8))
+
+
+def _dec_mission_item(pm: Any) -> m.MissionItemInt:
+    return m.MissionItemInt(pm.seq, pm.frame, pm.command, (pm.param1, pm.param2, pm.param3, pm.param4),
+                            pm.x, pm.y, pm.z, pm.target_system, pm.target_component, pm.current,
+                            pm.autocontinue, pm.mission_type)
+
+
+def _enc_mission_ack(a: m.MissionAck) -> Values:
+    return (_int(a.target_system, U8), _int(a.target_component, U8), _int(a.type, U8),
+            _int(a.mission_type, U8))
+
+
+def _dec_mission_ack(pm: Any) -> m.MissionAck:
+    return m.MissionAck(pm.type, pm.target_system, pm.target_component, pm.mission_type)
+
+
+def _enc_mission_clear(c: m.MissionClearAll) -> Values:
+    return (_int(c.target_system, U8), _int(c.target_component, U8), _int(c.mission_type, U8))
+
+
+def _dec_mission_clear(pm: Any) -> m.MissionClearAll:
+    return m.MissionClearAll(pm.target_system, pm.target_component, pm.mission_type)
+
+
+def _enc_mission_set_current(c: m.MissionSetCurrent) -> Values:
+    return (_int(c.target_system, U8), _int(c.target_component, U8), _int(c.seq, U16))
+
+
+def _dec_mission_set_current(pm: Any) -> m.MissionSetCurrent:
+    return m.MissionSetCurrent(pm.seq, pm.target_system, pm.target_component)
+
+
+def _enc_mission_current(c: m.MissionCurrent) -> Values:
+    return (_int(c.seq, U16), _int(c.total, U16), _int(c.mission_state, U8), 0)
+
+
+def _dec_mission_current(pm: Any) -> m.MissionCurrent:
+    return m.MissionCurrent(pm.seq, pm.total, pm.mission_state)
+
+
+def _enc_mission_reached(r: m.MissionItemReached) -> Values:
+    return (_int(r.seq, U16),)
+
+
+def _dec_mission_reached(pm: Any) -> m.MissionItemReached:
+    return m.MissionItemReached(pm.seq)
+
+
 def _enc_timesync(t: m.Timesync) -> Values:
     return (_int(t.tc1, (-(2**63), 2**63 - 1)), _int(t.ts1, (-(2**63), 2**63 - 1)))
 
@@ -567,6 +629,16 @@ _MESSAGES: tuple[tuple[type, type[Any], Callable[[Any], Values], Callable[[Any],
     (m.MissionRequestList, mavlink2.MAVLink_mission_request_list_message, _enc_mission_list,
      _dec_mission_list),
     (m.MissionCount, mavlink2.MAVLink_mission_count_message, _enc_mission_count, _dec_mission_count),
+    (m.MissionRequestInt, mavlink2.MAVLink_mission_request_int_message, _enc_mission_request,
+     _dec_mission_request),
+    (m.MissionItemInt, mavlink2.MAVLink_mission_item_int_message, _enc_mission_item, _dec_mission_item),
+    (m.MissionAck, mavlink2.MAVLink_mission_ack_message, _enc_mission_ack, _dec_mission_ack),
+    (m.MissionClearAll, mavlink2.MAVLink_mission_clear_all_message, _enc_mission_clear, _dec_mission_clear),
+    (m.MissionSetCurrent, mavlink2.MAVLink_mission_set_current_message, _enc_mission_set_current,
+     _dec_mission_set_current),
+    (m.MissionCurrent, mavlink2.MAVLink_mission_current_message, _enc_mission_current, _dec_mission_current),
+    (m.MissionItemReached, mavlink2.MAVLink_mission_item_reached_message, _enc_mission_reached,
+     _dec_mission_reached),
     (m.Timesync, mavlink2.MAVLink_timesync_message, _enc_timesync, _dec_timesync),
     (m.Ping, mavlink2.MAVLink_ping_message, _enc_ping, _dec_ping),
 )

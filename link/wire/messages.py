@@ -285,6 +285,67 @@ class MissionCount:
 
 
 @dataclass(frozen=True, slots=True)
+class MissionRequestInt:
+    seq: int
+    target_system: int = 0
+    target_component: int = 0
+    mission_type: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class MissionItemInt:
+    """MISSION_ITEM_INT: x and y are latitude and longitude in 1e-7 deg in the global frames,
+    metres times 1e4 in the local ones (common.xml); z is metres."""
+
+    seq: int
+    frame: int
+    command: int
+    params: tuple[float, float, float, float]  # param1-4
+    x: int
+    y: int
+    z: float
+    target_system: int = 0
+    target_component: int = 0
+    current: int = 0
+    autocontinue: int = 1
+    mission_type: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class MissionAck:
+    type: int  # MAV_MISSION_RESULT
+    target_system: int = 0
+    target_component: int = 0
+    mission_type: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class MissionClearAll:
+    target_system: int = 1
+    target_component: int = 1
+    mission_type: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class MissionSetCurrent:
+    seq: int
+    target_system: int = 1
+    target_component: int = 1
+
+
+@dataclass(frozen=True, slots=True)
+class MissionCurrent:
+    seq: int
+    total: int = 0  # items in the mission (UINT16_MAX: none)
+    mission_state: int = 0  # MISSION_STATE
+
+
+@dataclass(frozen=True, slots=True)
+class MissionItemReached:
+    seq: int
+
+
+@dataclass(frozen=True, slots=True)
 class Timesync:
     """TIMESYNC: tc1 0 is a request; the answer carries the responder's time (ns) and echoes ts1."""
 
@@ -320,7 +381,8 @@ Message = (
     Heartbeat | Odometry | Attitude | LocalPositionNed | GlobalPosition | SysStatus | ServoOutputRaw
     | ActuatorOutputs | ActuatorTarget | CommandLong | CommandAck | StatusText | CommandInt | SetMode
     | RcOverride | ParamValue | ParamSet | ParamRequestRead | ParamRequestList | AutopilotVersion
-    | HomePosition | GpsRaw | MissionRequestList | MissionCount | Timesync | Ping
+    | HomePosition | GpsRaw | MissionRequestList | MissionCount | MissionRequestInt | MissionItemInt
+    | MissionAck | MissionClearAll | MissionSetCurrent | MissionCurrent | MissionItemReached | Timesync | Ping
 )
 
 

@@ -19,6 +19,7 @@ from link.wire.sanity import whole
 from plant_sim.firmware.failsafe import Failsafes
 from plant_sim.firmware.flavor import PX4_MAIN_MODE_SHIFT, Flavor, Watch
 from plant_sim.firmware.gate import Gate
+from plant_sim.firmware.mission_server import MAV_CMD_DO_SET_MISSION_CURRENT, MissionServer
 from plant_sim.firmware.publisher import Publisher
 from plant_sim.firmware.rudder_paths import RudderPaths
 from plant_sim.firmware.station import Station
@@ -30,14 +31,16 @@ Handler = Callable[[m.CommandLong, m.Received, float], int]
 
 class Commands:
     def __init__(self, flavor: Flavor, state: VehicleState, gate: Gate, publisher: Publisher,
-                 station: Station, failsafes: Failsafes, rudder_paths: RudderPaths) -> None:
+                 station: Station, failsafes: Failsafes, rudder_paths: RudderPaths,
+                 missions: MissionServer) -> None:
         self.flavor, self.state, self.gate, self.publisher = flavor, state, gate, publisher
-        self.station, self.failsafes = station, failsafes
+        self.station, self.failsafes, self.missions = station, failsafes, missions
         self.accepted = 0  # from the controller
         self.handlers: dict[int, Handler] = {
             m.MAV_CMD_COMPONENT_ARM_DISARM: self._on_arm, m.MAV_CMD_DO_SET_MODE: self._on_do_set_mode,
             m.MAV_CMD_DO_SET_ACTUATOR: rudder_paths.on_set_actuator,
-            m.MAV_CMD_DO_SET_SERVO: rudder_paths.on_set_servo}
+            m.MAV_CMD_DO_SET_SERVO: rudder_paths.on_set_servo,
+            MAV_CMD_DO_SET_MISSION_CURRENT: self._on_set_mission_current}
 
     def on_command(self, cmd: m.CommandLong, rx: m.Received, now: float, via: Endpoint) -> None:
         """COMMAND_LONG (or COMMAND_INT as one), answered on `via`, the link it came on."""
@@ -87,6 +90,17 @@ class Commands:
             self.accepted += 1
             self.failsafes.feed(Watch.CONTROLLER, now)
         self.publisher.say(m.MAV_SEVERITY_INFO, "armed" if s.armed else "disarmed")
+        return m.MAV_RESULT_ACCEPTED
+
+    def _on_set_mission_current(self, cmd: m.CommandLong, rx: m.Received, now: float) -> int:
+        """MAV_CMD_DO_SET_MISSION_CURRENT: param1 the item (a download's numbering), from the
+        controller or a ground station; DENIED for an item the mission does not have."""
+        if not self._may_arm(rx, now):
+            return m.MAV_RESULT_DENIED
+        seq = whole(cmd.params[0], 0, 65536)
+        if seq is None or not self.missions.set_current(seq):
+            self.gate.refuse("bad_command", now, rx)
+            return m.MAV_RESULT_DENIED
         return m.MAV_RESULT_ACCEPTED
 
     def _on_do_set_mode(self, cmd: m.CommandLong, rx: m.Received, now: float) -> int:

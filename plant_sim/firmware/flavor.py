@@ -104,10 +104,12 @@ class Flavor:
 
 _MANUAL, _STAB, _GUIDED = (m.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED, m.MAV_MODE_FLAG_STABILIZE_ENABLED,
                             m.MAV_MODE_FLAG_GUIDED_ENABLED)
-# What every flavor here implements: MAVLink 2, COMMAND_INT, the parameter protocol (no missions,
-# no FTP); plus the parameter encoding and the actuator message the flavor takes.
+# What every flavor here implements: MAVLink 2, COMMAND_INT, the parameter protocol, the mission
+# protocol with MISSION_ITEM_INT and its three plan types (no FTP); plus the parameter encoding
+# and the actuator message the flavor takes.
 _CAPS = mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | \
-    mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT | \
+    mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
 _C_CAST = mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
 _SET_ACTUATOR_TARGET = 1024  # MAV_PROTOCOL_CAPABILITY_SET_ACTUATOR_TARGET, now RESERVED3 in common.xml
 

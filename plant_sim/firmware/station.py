@@ -12,7 +12,6 @@ mavlink_receiver.cpp, which agree here:
   clamped to 1 ms .. 60 s, and counted in steps of model time (the vehicle's clock);
 - MAV_CMD_GET_HOME_POSITION (deprecated, still sent) and MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
   (param1 = 1) as REQUEST_MESSAGE for HOME_POSITION and AUTOPILOT_VERSION;
-- MISSION_REQUEST_LIST: MISSION_COUNT 0 (the vehicle keeps no mission; its capabilities say so);
 - TIMESYNC with tc1 = 0: answered with the vehicle's time since boot (ns) and ts1 echoed;
   PING to all (targets 0/0): answered to its sender, time and sequence echoed.
 """
@@ -58,9 +57,7 @@ class Station:
 
     def answer(self, msg: m.Message, rx: m.Received, link: Endpoint, now_s: float) -> bool:
         """The requests that are messages, not commands; `now_s`: the vehicle's time since boot."""
-        if isinstance(msg, m.MissionRequestList):
-            link.send(m.MissionCount(0, rx.system, rx.component, msg.mission_type))
-        elif isinstance(msg, m.Timesync):
+        if isinstance(msg, m.Timesync):
             if msg.tc1 == 0:
                 link.send(m.Timesync(round(now_s * 1e9), msg.ts1))
         elif isinstance(msg, m.Ping):

@@ -36,6 +36,7 @@ from plant_sim.firmware.commands import Commands
 from plant_sim.firmware.failsafe import Failsafes, Guard
 from plant_sim.firmware.flavor import FLAVORS, Flavor, FlavorName, Watch
 from plant_sim.firmware.gate import REFUSALS, Gate
+from plant_sim.firmware.mission_server import MissionServer
 from plant_sim.firmware.param_protocol import ParamServer
 from plant_sim.firmware.publisher import GCS_RATES_HZ, Publisher, TelemetryKind, Trace, odometry_of
 from plant_sim.firmware.rudder_paths import RudderPaths, Servo, rudders_from_controls
@@ -58,7 +59,9 @@ SENSORS = 1 | 2 | 4 | 8 | 32 | 32768
 MOTOR_OUTPUTS = 32768
 PREARM_CHECK = 0x10000000
 _PARAM_MESSAGES = (m.ParamRequestList, m.ParamRequestRead, m.ParamSet)
-_ANSWERED = (m.Timesync, m.Ping, m.MissionRequestList)  # plant_sim.firmware.station.Station.answer
+_ANSWERED = (m.Timesync, m.Ping)  # plant_sim.firmware.station.Station.answer
+_MISSION_MESSAGES = frozenset((m.MissionRequestList, m.MissionRequestInt, m.MissionCount, m.MissionItemInt,
+                               m.MissionClearAll, m.MissionSetCurrent))  # plant_sim.firmware.mission_server
 
 
 MAX_GCS = 8  # ground stations' ids a vehicle takes commands from
@@ -177,8 +180,10 @@ class Vehicle:
                                         full_scale, boot_us=self.publisher.stamp_us(0.0), lockstep=lockstep)
         self.station = Station(flavor, self.publisher, endpoint.codec.system, self.wire_dt,
                                lambda: self.plant.state(accelerations=False), self._sys_status)
+        self.missions = MissionServer(self.gate.links, (cfg.datum_lat, cfg.datum_lon, cfg.datum_alt),
+                                      item0_home=flavor.name == "ardupilot")
         self.commands = Commands(flavor, self.state, self.gate, self.publisher, self.station, self.failsafes,
-                                 self.rudder_paths)
+                                 self.rudder_paths, self.missions)
         self.report = Periodic(0.2)  # wall s between collections of the link's refusal counters
         self.stepper = Stepper(self)
         self.params = ParamServer(vehicle_parameters(self), flavor.bytewise_params, self.publisher.say)
@@ -228,7 +233,11 @@ class Vehicle:
             self.gate.refuse("param_not_authorised", now, rx)  # no reply: ArduPilot's SYSID_ENFORCE
         elif kind in _PARAM_MESSAGES and self.gate.addressed(rx):
             self.params.handle(msg, (via or self.link).send, now)
-        elif kind in _ANSWERED and (kind is not m.MissionRequestList or self.gate.addressed(rx)):
+        elif kind in _MISSION_MESSAGES:
+            if self.gate.addressed(rx):
+                authorised = self.gate.from_gcs(rx) or self.gate.from_controller(rx)
+                self.missions.handle(msg, rx, via or self.link, now, authorised)
+        elif kind in _ANSWERED:
             self.station.answer(msg, rx, via or self.link, self.cfg.boot_time + self.plant.t)
 
     # --- the wall clock ------------------------------------------------------------------
@@ -253,6 +262,7 @@ class Vehicle:
         if self.report.due(now):
             self.gate.collect_link_refusals(now)
         self.params.pump(now)
+        self.missions.tick(now)
         self.publisher.housekeeping(now, heartbeat=self._heartbeat, status=self._sys_status)
 
     def _heartbeat(self) -> m.Heartbeat:

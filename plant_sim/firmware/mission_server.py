@@ -1,0 +1,213 @@
+"""The mission protocol, vehicle side (mavlink.io, services/mission): a plan of each type kept
+apart (mission, fence, rally: MAV_MISSION_TYPE), uploaded, downloaded and cleared.
+
+- Upload: MISSION_COUNT, then MISSION_REQUEST_INT for each item in turn, each answered by
+  MISSION_ITEM_INT, then MISSION_ACK ACCEPTED; the plan is replaced only when the last item has
+  come. A request unanswered for ITEM_TIMEOUT_S is sent again, MAX_RETRIES times, then the
+  upload ends with MAV_MISSION_OPERATION_CANCELLED and the old plan kept. An item out of turn is
+  asked for again (MAV_MISSION_INVALID_SEQUENCE is for a download past the end). A count over
+  MAX_ITEMS is MAV_MISSION_NO_SPACE, a count of 0 clears. A second upload from someone else
+  while one runs is MAV_MISSION_DENIED.
+- Download: MISSION_REQUEST_LIST is answered with MISSION_COUNT, each MISSION_REQUEST_INT with
+  its MISSION_ITEM_INT; MISSION_CLEAR_ALL with MISSION_ACK.
+- MISSION_SET_CURRENT and MAV_CMD_DO_SET_MISSION_CURRENT set the active item; MISSION_CURRENT is
+  sent on every link when it changes and once a second, with the plan's size;
+  MISSION_ITEM_REACHED is sent for the item left when the active one moves past it.
+- Only the controller and the ground stations may upload, clear or set the current item (the
+  parameters' rule: plant_sim.firmware.gate); anyone who addresses the vehicle may download.
+
+The flavors' conventions: ArduPilot's mission item 0 is home (AP_Mission: "the first command
+is the home position"), so an upload's item 0 is taken for home and not flown, and a
+download's item 0 is the vehicle's home; PX4 (and generic) keep the items as given, seq 0 the
+first to fly (PX4's mavlink_mission.cpp).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from link.wire import messages as m
+from link.wire.endpoint import Endpoint
+from link.wire.watch import Periodic
+
+MISSION, FENCE, RALLY = 0, 1, 2
+MISSION_TYPES = (MISSION, FENCE, RALLY)
+MAX_ITEMS = 1000  # items a plan may hold: MAV_MISSION_NO_SPACE beyond
+ITEM_TIMEOUT_S = 1.5  # wall s: the protocol's default timeout for an item (mavlink.io)
+MAX_RETRIES = 5  # requests sent again before an upload is given up
+ACCEPTED, ERROR, NO_SPACE, DENIED = 0, 1, 4, 14
+INVALID_SEQUENCE, UNSUPPORTED, CANCELLED = 13, 3, 24  # MAV_MISSION_RESULT
+MISSION_STATE_NO_MISSION, MISSION_STATE_NOT_STARTED, MISSION_STATE_ACTIVE, MISSION_STATE_COMPLETE = 1, 2, 3, 5
+MAV_CMD_DO_SET_MISSION_CURRENT = 224
+NAV_WAYPOINT, FRAME_GLOBAL = 16, 0
+
+
+@dataclass(slots=True)
+class Upload:
+    """One upload in progress: from whom, of which type, the items so far, the last request."""
+
+    partner: tuple[int, int]
+    mission_type: int
+    count: int
+    link: Endpoint
+    items: list[m.MissionItemInt] = field(default_factory=list)
+    asked_at: float = -math.inf
+    retries: int = 0
+
+
+class MissionServer:
+    """The vehicle's plans and the protocol that moves them; `home` (lat, lon deg, alt m) is the
+    vehicle's, `item0_home` the ArduPilot convention."""
+
+    def __init__(self, links: list[Endpoint], home: tuple[float, float, float], item0_home: bool) -> None:
+        self.links, self.home, self.item0_home = links, home, item0_home
+        self.plans: dict[int, list[m.MissionItemInt]] = {t: [] for t in MISSION_TYPES}
+        self.current = 0
+        self.upload: Upload | None = None
+        self.refused = 0  # messages of the protocol this vehicle would not act on (counted, not answered)
+        self._every = Periodic(1.0)
+
+    # --- what the vehicle holds --------------------------------------------------------
+    def listed(self, mission_type: int) -> list[m.MissionItemInt]:
+        """The plan as a download gives it: ArduPilot's mission with its home as item 0."""
+        plan = self.plans[mission_type]
+        if mission_type == MISSION and self.item0_home:
+            lat, lon, alt = self.home
+            home = m.MissionItemInt(0, FRAME_GLOBAL, NAV_WAYPOINT, (0.0, 0.0, 0.0, 0.0),
+                                    round(lat * 1e7), round(lon * 1e7), alt)
+            return [home, *plan]
+        return plan
+
+    # --- the protocol ------------------------------------------------------------------
+    def handle(self, msg: m.Message, rx: m.Received, link: Endpoint, now: float, authorised: bool) -> None:
+        """One message of the protocol from `rx`'s sender on `link`; `authorised`: the sender
+        is the controller or a ground station."""
+        kind = type(msg)
+        if kind is m.MissionRequestList:
+            self._count(msg.mission_type, rx, link)
+        elif kind is m.MissionRequestInt:
+            self._item(msg, rx, link)
+        elif not authorised:
+            self.refused += 1  # an upload, a clear or a current item from no one who may
+        elif kind is m.MissionCount:
+            self._begin(msg, rx, link, now)
+        elif kind is m.MissionItemInt:
+            self._take(msg, rx, now)
+        elif kind is m.MissionClearAll:
+            self._clear(msg.mission_type, rx, link)
+        elif kind is m.MissionSetCurrent:
+            self.set_current(msg.seq)
+
+    def _count(self, mission_type: int, rx: m.Received, link: Endpoint) -> None:
+        if mission_type not in MISSION_TYPES:
+            link.send(m.MissionAck(UNSUPPORTED, rx.system, rx.component, mission_type))
+            return
+        link.send(m.MissionCount(len(self.listed(mission_type)), rx.system, rx.component, mission_type))
+
+    def _item(self, req: m.MissionRequestInt, rx: m.Received, link: Endpoint) -> None:
+        if req.mission_type not in MISSION_TYPES:
+            link.send(m.MissionAck(UNSUPPORTED, rx.system, rx.component, req.mission_type))
+            return
+        plan = self.listed(req.mission_type)
+        if not 0 <= req.seq < len(plan):
+            link.send(m.MissionAck(INVALID_SEQUENCE, rx.system, rx.component, req.mission_type))
+            return
+        item = plan[req.seq]
+        link.send(m.MissionItemInt(req.seq, item.frame, item.command, item.params, item.x, item.y, item.z,
+                                   rx.system, rx.component, int(req.seq == self.current), item.autocontinue,
+                                   req.mission_type))
+
+    def _begin(self, c: m.MissionCount, rx: m.Received, link: Endpoint, now: float) -> None:
+        who = (rx.system, rx.component)
+        if c.mission_type not in MISSION_TYPES:
+            link.send(m.MissionAck(UNSUPPORTED, *who, c.mission_type))
+            return
+        if self.upload is not None and self.upload.partner != who:
+            link.send(m.MissionAck(DENIED, *who, c.mission_type))  # one upload at a time
+            return
+        if c.count > MAX_ITEMS + int(self.item0_home):
+            self.upload = None
+            link.send(m.MissionAck(NO_SPACE, *who, c.mission_type))
+            return
+        if c.count == 0:
+            self.upload = None
+            self._clear(c.mission_type, rx, link)
+            return
+        self.upload = Upload(who, c.mission_type, c.count, link)
+        self._ask(now)
+
+    def _ask(self, now: float) -> None:
+        u = self.upload
+        assert u is not None
+        u.asked_at = now
+        u.link.send(m.MissionRequestInt(len(u.items), *u.partner, u.mission_type))
+
+    def _take(self, item: m.MissionItemInt, rx: m.Received, now: float) -> None:
+        u = self.upload
+        if u is None or (rx.system, rx.component) != u.partner or item.mission_type != u.mission_type:
+            self.refused += 1
+            return
+        if item.seq != len(u.items):
+            self._ask(now)  # out of turn (a resend crossed our request): the one we need, again
+            return
+        u.items.append(item)
+        u.retries = 0
+        if len(u.items) < u.count:
+            self._ask(now)
+            return
+        self.upload = None
+        kept = u.items[1:] if (u.mission_type == MISSION and self.item0_home) else u.items
+        self.plans[u.mission_type] = [_renumbered(x, k) for k, x in enumerate(kept)]
+        if u.mission_type == MISSION:
+            self.set_current(0)
+        u.link.send(m.MissionAck(ACCEPTED, *u.partner, u.mission_type))
+
+    def _clear(self, mission_type: int, rx: m.Received, link: Endpoint) -> None:
+        if mission_type not in MISSION_TYPES:
+            link.send(m.MissionAck(UNSUPPORTED, rx.system, rx.component, mission_type))
+            return
+        self.plans[mission_type] = []
+        if mission_type == MISSION:
+            self.set_current(0)
+        link.send(m.MissionAck(ACCEPTED, rx.system, rx.component, mission_type))
+
+    def set_current(self, seq: int) -> bool:
+        """Make item `seq` (a download's numbering) the active one: False if there is none such.
+        An item passed on the way is reported reached."""
+        total = len(self.listed(MISSION))
+        if total and not 0 <= seq < total:
+            return False
+        before, self.current = self.current, seq
+        if seq > before:
+            for link in self.links:
+                link.send(m.MissionItemReached(before))
+        self._say_current()
+        return True
+
+    def tick(self, now: float) -> None:
+        """Once a poll: a request unanswered too long asked again, or the upload given up; the
+        current item said once a second."""
+        u = self.upload
+        if u is not None and now - u.asked_at >= ITEM_TIMEOUT_S:
+            if u.retries >= MAX_RETRIES:
+                self.upload = None
+                u.link.send(m.MissionAck(CANCELLED, *u.partner, u.mission_type))
+            else:
+                u.retries += 1
+                self._ask(now)
+        if self._every.due(now):
+            self._say_current()
+
+    def _say_current(self) -> None:
+        total = len(self.listed(MISSION))
+        state = (MISSION_STATE_NO_MISSION if total == 0 else
+                 MISSION_STATE_COMPLETE if self.current >= total else MISSION_STATE_NOT_STARTED)
+        msg = m.MissionCurrent(self.current, total if total else 0xFFFF, state)
+        for link in self.links:
+            link.send(msg)
+
+
+def _renumbered(item: m.MissionItemInt, seq: int) -> m.MissionItemInt:
+    return m.MissionItemInt(seq, item.frame, item.command, item.params, item.x, item.y, item.z,
+                            autocontinue=item.autocontinue, mission_type=item.mission_type)

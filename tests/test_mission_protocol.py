@@ -1,0 +1,168 @@
+"""Issue 23, the mission protocol on the simulated vehicle: uploads, downloads, clears and the
+current item, each flavor's numbering, the timeouts, and who may change a plan.
+
+On the simulated clock (the Scene of tests/test_flavors.py: a ground station's messages are
+scripted deliveries, each sent after the request it answers), then over UDP against an
+`auv-sim` process with pymavlink's own connection as the ground station, so that an
+implementation other than this project's codec speaks the protocol to it."""
+
+from __future__ import annotations
+
+import itertools
+import time
+
+import pytest
+from pymavlink import mavutil
+
+from link.description.mission_files import load as load_mission
+from link.wire import messages as m
+from link.wire.codec import PymavlinkCodec
+from plant_sim.firmware import mission_server as ms
+from tests import procs
+from tests.test_flavors import GCS, Scene
+
+
+def _items(n: int, mission_type: int = 0, first: int = 0) -> list[m.MissionItemInt]:
+    return [m.MissionItemInt(first + k, 6, 16, (0.0, 0.5, 0.0, 0.0), 470000000 + 1000 * k, 80000000, 0.0,
+                             1, 1, 0, 1, mission_type) for k in range(n)]
+
+
+def _upload(s: Scene, items: list[m.MissionItemInt], t0: float = 0.1, mission_type: int = 0,
+            codec: PymavlinkCodec | None = None) -> None:
+    s.link.deliver(m.MissionCount(len(items), 1, 1, mission_type), t0, codec=codec or s.gcs)
+    for k, item in enumerate(items):
+        s.link.deliver(item, t0 + 0.02 * (k + 1), codec=codec or s.gcs)
+
+
+def _acks(s: Scene) -> list[m.MissionAck]:
+    return [a for _, a in s.link.sent_of(m.MissionAck)]
+
+
+@pytest.mark.parametrize("flavor", ["generic", "px4", "ardupilot"])
+def test_an_upload_is_asked_item_by_item_accepted_and_downloaded_as_the_flavor_numbers(flavor):
+    """Known answer: the requests are for items 0..n-1 in turn, one ACCEPTED ends it; the
+    download gives the items back, ArduPilot's with its home as item 0 (the upload's item 0
+    taken for home and not kept), PX4's and generic's as given."""
+    s = Scene(flavor, duration=1.0)
+    sent = _items(4)
+    _upload(s, sent)
+    s.from_gcs(m.MissionRequestList(1, 1), 0.3)
+    for k in range(5):
+        s.from_gcs(m.MissionRequestInt(k, 1, 1), 0.31 + 0.01 * k)
+    s.vehicle.run()
+    assert [r.seq for _, r in s.link.sent_of(m.MissionRequestInt)] == [0, 1, 2, 3]
+    assert _acks(s)[0] == m.MissionAck(ms.ACCEPTED, *GCS)
+    counts = [c.count for _, c in s.link.sent_of(m.MissionCount)]
+    got = [x for _, x in s.link.sent_of(m.MissionItemInt)]
+    if flavor == "ardupilot":
+        assert counts == [4]  # home + the 3 items after the upload's item 0
+        assert (got[0].x, got[0].y, got[0].frame) == (470000000, 80000000, 0)  # the vehicle's home
+        assert [(x.seq, x.x) for x in got[1:4]] == [(1, 470001000), (2, 470002000), (3, 470003000)]
+        assert _acks(s)[1] == m.MissionAck(ms.INVALID_SEQUENCE, *GCS)  # item 4: past the end
+    else:
+        assert counts == [4]
+        assert [(x.seq, x.x, x.params) for x in got] == [(k, i.x, i.params) for k, i in enumerate(sent)]
+        assert _acks(s)[1] == m.MissionAck(ms.INVALID_SEQUENCE, *GCS)
+
+
+def test_plan_types_are_kept_apart_and_cleared_apart():
+    s = Scene("px4", duration=1.0)
+    _upload(s, _items(3), 0.1)
+    _upload(s, _items(2, mission_type=1), 0.2, mission_type=1)
+    s.from_gcs(m.MissionClearAll(1, 1, 0), 0.4)
+    for t, kind in ((0.5, 0), (0.5, 1), (0.5, 2)):
+        s.from_gcs(m.MissionRequestList(1, 1, kind), t)
+    s.vehicle.run()
+    assert [(c.count, c.mission_type) for _, c in s.link.sent_of(m.MissionCount)] == [(0, 0), (2, 1), (0, 2)]
+    assert [(a.type, a.mission_type) for a in _acks(s)] == [(0, 0), (0, 1), (0, 0)]
+
+
+def test_an_item_out_of_turn_is_asked_for_again_and_a_silent_upload_given_up():
+    """Item 1 before item 0: request 0 again. Then silence after item 0: the request for item 1
+    is sent again every ITEM_TIMEOUT_S, MAX_RETRIES times, then CANCELLED; the old plan stays."""
+    s = Scene("generic", duration=10.0)
+    _upload(s, _items(2), 0.1)  # the plan kept: 2 items
+    items = _items(3)
+    s.from_gcs(m.MissionCount(3, 1, 1), 0.5)
+    s.from_gcs(items[1], 0.52)  # out of turn
+    s.from_gcs(items[0], 0.54)
+    s.from_gcs(m.MissionRequestList(1, 1), 9.9)
+    s.vehicle.run()
+    requests = [(t, r.seq) for t, r in s.link.sent_of(m.MissionRequestInt) if t >= 0.5]
+    assert [q for _, q in requests] == [0, 0, 1] + [1] * ms.MAX_RETRIES
+    gaps = [b - a for (a, _), (b, _) in itertools.pairwise(requests[2:])]
+    assert all(ms.ITEM_TIMEOUT_S <= g <= ms.ITEM_TIMEOUT_S + 0.011 for g in gaps)  # a step of 0.01 s
+    assert _acks(s)[-1] == m.MissionAck(ms.CANCELLED, *GCS)
+    assert [c.count for _, c in s.link.sent_of(m.MissionCount)] == [2]  # the old plan
+
+
+def test_only_the_controller_and_ground_stations_change_a_plan_but_anyone_may_read_it():
+    s = Scene("generic", duration=1.0)
+    stranger = PymavlinkCodec(9, 9)
+    _upload(s, _items(2), 0.1, codec=stranger)
+    s.link.deliver(m.MissionClearAll(1, 1), 0.2, codec=stranger)
+    _upload(s, _items(1), 0.3)  # the ground station's
+    s.link.deliver(m.MissionRequestList(1, 1), 0.5, codec=stranger)
+    s.vehicle.run()
+    assert [c.count for _, c in s.link.sent_of(m.MissionCount)] == [1]
+    assert _acks(s) == [m.MissionAck(ms.ACCEPTED, *GCS)]
+    assert s.vehicle.missions.refused == 4  # the stranger's count, two items and clear
+
+
+def test_the_current_item_moves_and_what_was_passed_is_reported_reached():
+    """DO_SET_MISSION_CURRENT from the controller: ACCEPTED and MISSION_CURRENT at once, with
+    MISSION_ITEM_REACHED for the item left; an item the mission lacks is DENIED."""
+    s = Scene("px4", duration=1.0)
+    _upload(s, _items(3), 0.1)
+    s.command(ms.MAV_CMD_DO_SET_MISSION_CURRENT, (1.0,), 0.3)
+    s.command(ms.MAV_CMD_DO_SET_MISSION_CURRENT, (2.0,), 0.4)
+    s.command(ms.MAV_CMD_DO_SET_MISSION_CURRENT, (7.0,), 0.5)
+    s.vehicle.run()
+    assert [r for _, r in s.acks(ms.MAV_CMD_DO_SET_MISSION_CURRENT)] == [
+        m.MAV_RESULT_ACCEPTED, m.MAV_RESULT_ACCEPTED, m.MAV_RESULT_DENIED]
+    assert [x.seq for _, x in s.link.sent_of(m.MissionItemReached)] == [0, 1]
+    current = [(round(t, 2), c.seq, c.total) for t, c in s.link.sent_of(m.MissionCurrent)]
+    assert (0.3, 1, 3) in current and (0.4, 2, 3) in current and current[-1][1] == 2
+
+
+@pytest.mark.slow
+def test_a_plan_uploaded_over_udp_by_pymavlink_downloads_the_same(tmp_path):
+    """auv-sim (px4) and pymavlink's mavutil as the ground station (system 255): the example
+    lawnmower's 11 items up, the same 11 down, field for field; every wait has a deadline."""
+    port = procs.free_port()
+    sim = procs.start("plant_sim", "--flavor", "px4", "--mode", "realtime", "--connect",
+                      f"udpout:127.0.0.1:{port}", "--wait-timeout", "60")
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
+    try:
+        mission = load_mission("docs/missions/lawnmower.plan")
+        items = [gcs.mav.mission_item_int_encode(1, 1, k, i.frame, i.command, 0, 1, *i.params[:4],
+                                                 round(i.x * 1e7), round(i.y * 1e7), i.z, 0)
+                 for k, i in enumerate(mission.items)]
+        assert gcs.wait_heartbeat(timeout=30) is not None
+        gcs.mav.mission_count_send(1, 1, len(items), 0)
+        deadline = time.monotonic() + 30
+        ack = None
+        while ack is None and time.monotonic() < deadline:
+            msg = gcs.recv_match(type=["MISSION_REQUEST_INT", "MISSION_ACK"], blocking=True, timeout=1)
+            if msg is None:
+                continue
+            if msg.get_type() == "MISSION_ACK":
+                ack = msg
+            else:
+                gcs.mav.send(items[msg.seq])
+        assert ack is not None and ack.type == ms.ACCEPTED
+        gcs.mav.mission_request_list_send(1, 1, 0)
+        count = gcs.recv_match(type="MISSION_COUNT", blocking=True, timeout=10)
+        assert count is not None and count.count == len(items)
+        back = []
+        for k in range(count.count):
+            gcs.mav.mission_request_int_send(1, 1, k, 0)
+            got = gcs.recv_match(type="MISSION_ITEM_INT", blocking=True, timeout=10)
+            assert got is not None and got.seq == k
+            back.append(got)
+        for a, b in zip(items, back, strict=True):
+            assert (a.frame, a.command, a.x, a.y, a.param2) == (b.frame, b.command, b.x, b.y, b.param2)
+    finally:
+        gcs.close()
+        sim.terminate()
+        sim.communicate(timeout=30)
