@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from autopilot.config import OPTIONS, Settings
+from autopilot.config import OPTIONS, VEHICLE_MISSION, Settings
 from autopilot.control.core import AutopilotCore
 from autopilot.recording.summary import (
     capture_summary,
@@ -176,7 +176,9 @@ def control(args: argparse.Namespace, settings: Settings, core: AutopilotCore, l
     """Run the loop; the summary is written however it ends."""
     if args.truth is not None:
         log_truth(tel, args.truth)
-    loop = ControlLoop(settings.loop, core, settings.actuation(), link, tel, scale=settings.scale)
+    vehicle_mission = settings.attach_mission if settings.run.mission == VEHICLE_MISSION else None
+    loop = ControlLoop(settings.loop, core, settings.actuation(), link, tel, scale=settings.scale,
+                       vehicle_mission=vehicle_mission)
     start = WALL.now()
     try:
         settle_heap()

@@ -55,7 +55,7 @@ from autopilot.runtime.actuation import Actuation, ActuatorConfig
 from autopilot.runtime.loop import LoopConfig
 from link.config.options import OptionError, Options, Section, Table, build, opt
 from link.description.coefficients import PAPER, Coefficients, overridden
-from link.description.mission_files import MissionFileError
+from link.description.mission_files import Mission, MissionFileError
 from link.description.mission_files import load as load_mission
 from link.description.rudders import RUDDERS, Rudders
 from link.description.scale import DT_RANGE_MODEL_S, SCALE, Scale
@@ -115,6 +115,8 @@ _ALOS = AlosGains()
 _HEADING = HeadingGains()
 MIN_NOMINAL_SCALE = 0.01  # the controller's model a hundredth of the paper's, or more
 
+
+VEHICLE_MISSION = "vehicle"  # --mission: the vehicle's own, downloaded over the mission protocol
 
 @dataclass(frozen=True, slots=True)
 class ControllerSettings:
@@ -247,8 +249,9 @@ class RunConfig:
                                "the path inside the rudders' authority (auto: when they are limited)")
     waypoints: str | None = opt(None, "a route to fly instead of --reference: a CSV (north,east[,radius]) "
                                 "or TOML ([[waypoint]]) file, metres in the local frame")
-    mission: str | None = opt(None, "a mission to fly instead of --reference: a QGroundControl .plan or "
-                              "a QGC WPL 110 .waypoints file (the run ends when its last item is reached)")
+    mission: str | None = opt(None, "a mission to fly instead of --reference: a QGroundControl .plan, "
+                              "a QGC WPL 110 .waypoints file, or 'vehicle' (the one the vehicle holds, "
+                              "downloaded before arming); the run ends when its last item is reached")
     dt: float = opt(1e-3, "nominal control period (lockstep, and the first step)", "model s")
     transient: float = opt(2.0, "run time excluded from the steady metrics", "model s")
 
@@ -338,12 +341,8 @@ class Settings:
         """Reference, controller, estimator; commands saturate at the wire's full scale."""
         s, limit = self.control, self.rudders.full_scale
         estimator = AccelerationEstimator(s.accel_tau) if s.needs_accelerations else None
-        navigator, observer = self.navigator(), None
-        if navigator is not None:
-            plant = self.control.nominal()
-            a, b = plant.A(), plant.B()
-            observer = CurrentObserver((float(a[0, 0]), float(a[0, 1])), (float(b[0, 0]), float(b[0, 1])),
-                                       u=1.0)
+        navigator = self.navigator()
+        observer = None if navigator is None else self.observer()
         rate = None if self.rudders.rate_limit is None else self.rudders.rate_limit * self.scale.time
         law = build_controller(s, full_scale=limit, limit=self.rudders.limit, rate_limit=rate)
         return AutopilotCore(law, REFERENCES[self.run.reference],
@@ -357,6 +356,8 @@ class Settings:
         try:
             if self.run.waypoints is not None:
                 return load_route(self.run.waypoints, radius).scaled(self.scale.length)
+            if self.run.mission == VEHICLE_MISSION:
+                return None  # downloaded once the vehicle is found (attach_mission)
             if self.run.mission is not None:
                 try:
                     metres = mission_route(load_mission(self.run.mission), radius)
@@ -369,8 +370,25 @@ class Settings:
             return Route((Waypoint(0.0, 0.0, DEFAULT_RADIUS_L), Waypoint(FAR, 0.0, DEFAULT_RADIUS_L)))
         return None
 
-    def navigator(self) -> Navigator | None:
-        route, authority = self.route(), self.authority()
+    def observer(self) -> CurrentObserver:
+        """The current's estimate a route is crabbed and planned with, on the nominal model."""
+        plant = self.control.nominal()
+        a, b = plant.A(), plant.B()
+        return CurrentObserver((float(a[0, 0]), float(a[0, 1])), (float(b[0, 0]), float(b[0, 1])), u=1.0)
+
+    def attach_mission(self, core: AutopilotCore, mission: Mission) -> Navigator:
+        """A mission downloaded from the vehicle (--mission vehicle), flown by `core` from now on."""
+        try:
+            metres = mission_route(mission, DEFAULT_RADIUS_L * self.scale.length)
+        except ReferenceError as e:
+            raise OptionError(f"the vehicle's mission: {e}") from None
+        navigator = self.navigator(metres.scaled(self.scale.length))
+        assert navigator is not None  # a route option needs limited rudders (_check_feasible)
+        core.navigator, core.observer = navigator, self.observer()
+        return navigator
+
+    def navigator(self, route: Route | None = None) -> Navigator | None:
+        route, authority = route or self.route(), self.authority()
         if route is None or authority is None:
             return None
         pilot = Pilot.inside(authority.plant, authority.limit, authority.rate_limit, MANOEUVRE_FRACTION)

@@ -9,6 +9,8 @@ implementation other than this project's codec speaks the protocol to it."""
 from __future__ import annotations
 
 import itertools
+import json
+import threading
 import time
 
 import pytest
@@ -111,18 +113,18 @@ def test_only_the_controller_and_ground_stations_change_a_plan_but_anyone_may_re
 
 def test_the_current_item_moves_and_what_was_passed_is_reported_reached():
     """DO_SET_MISSION_CURRENT from the controller: ACCEPTED and MISSION_CURRENT at once, with
-    MISSION_ITEM_REACHED for the item left; an item the mission lacks is DENIED."""
+    MISSION_ITEM_REACHED for each item left behind; an item the mission lacks is DENIED."""
     s = Scene("px4", duration=1.0)
-    _upload(s, _items(3), 0.1)
+    _upload(s, _items(4), 0.1)
     s.command(ms.MAV_CMD_DO_SET_MISSION_CURRENT, (1.0,), 0.3)
-    s.command(ms.MAV_CMD_DO_SET_MISSION_CURRENT, (2.0,), 0.4)
+    s.command(ms.MAV_CMD_DO_SET_MISSION_CURRENT, (3.0,), 0.4)  # item 2 flown by on the way
     s.command(ms.MAV_CMD_DO_SET_MISSION_CURRENT, (7.0,), 0.5)
     s.vehicle.run()
     assert [r for _, r in s.acks(ms.MAV_CMD_DO_SET_MISSION_CURRENT)] == [
         m.MAV_RESULT_ACCEPTED, m.MAV_RESULT_ACCEPTED, m.MAV_RESULT_DENIED]
-    assert [x.seq for _, x in s.link.sent_of(m.MissionItemReached)] == [0, 1]
+    assert [x.seq for _, x in s.link.sent_of(m.MissionItemReached)] == [0, 1, 2]
     current = [(round(t, 2), c.seq, c.total) for t, c in s.link.sent_of(m.MissionCurrent)]
-    assert (0.3, 1, 3) in current and (0.4, 2, 3) in current and current[-1][1] == 2
+    assert (0.3, 1, 4) in current and (0.4, 3, 4) in current and current[-1][1] == 3
 
 
 @pytest.mark.slow
@@ -166,3 +168,100 @@ def test_a_plan_uploaded_over_udp_by_pymavlink_downloads_the_same(tmp_path):
         gcs.close()
         sim.terminate()
         sim.communicate(timeout=30)
+
+
+class _Station(threading.Thread):
+    """A ground station on the vehicle's second link (pymavlink's connection): uploads `items`,
+    then records every MISSION_CURRENT and MISSION_ITEM_REACHED until told to stop."""
+
+    def __init__(self, port: int, items: list) -> None:
+        super().__init__(daemon=True)
+        self.gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255,
+                                              source_component=190)
+        self.items, self.uploaded, self.stop = items, threading.Event(), threading.Event()
+        self.current: list[int] = []
+        self.reached: list[int] = []
+        self.error: str | None = None
+
+    def run(self) -> None:
+        deadline = time.monotonic() + 600
+        try:
+            if self.gcs.wait_heartbeat(timeout=60) is None:
+                raise RuntimeError("no heartbeat on the ground station's link")
+            self.gcs.mav.mission_count_send(1, 1, len(self.items), 0)
+            while not self.stop.is_set() and time.monotonic() < deadline:
+                msg = self.gcs.recv_match(blocking=True, timeout=0.5)
+                if msg is None:
+                    continue
+                kind = msg.get_type()
+                if kind == "MISSION_REQUEST_INT" and not self.uploaded.is_set():
+                    self.gcs.mav.send(self.items[msg.seq])
+                elif kind == "MISSION_ACK" and not self.uploaded.is_set():
+                    if msg.type != ms.ACCEPTED:
+                        raise RuntimeError(f"upload refused: {msg.type}")
+                    self.uploaded.set()
+                elif kind == "MISSION_CURRENT":
+                    self.current.append(msg.seq)
+                elif kind == "MISSION_ITEM_REACHED":
+                    self.reached.append(msg.seq)
+        except Exception as e:  # reported to the test, which fails with it
+            self.error = str(e)
+            self.uploaded.set()
+        finally:
+            self.gcs.close()
+
+
+@pytest.mark.slow
+def test_the_autopilot_flies_the_vehicles_mission_and_a_ground_station_sees_it_advance(tmp_path):
+    """Three parties over UDP: auv-sim with two links, a ground station (pymavlink) uploading the
+    line-and-back on the second, and auv-autopilot --mission vehicle on the first, which
+    downloads it, flies it to its end (exit 0) and sets the active item as it goes: the ground
+    station sees MISSION_ITEM_REACHED for items 0 and 1 (the short leg's, flown by in the turn
+    back) and MISSION_CURRENT reach item 2, the return."""
+    ctrl, gcs_port = procs.free_port(), procs.free_port()
+    mission = load_mission("docs/missions/line-and-back.waypoints")
+    encoder = mavutil.mavlink.MAVLink(None)
+    items = [encoder.mission_item_int_encode(1, 1, k, i.frame, i.command, 0, 1, *i.params[:4],
+                                             round(i.x * 1e7), round(i.y * 1e7), i.z, 0)
+             for k, i in enumerate(mission.items)]
+    station = _Station(gcs_port, items)
+    station.start()
+    sim = procs.start("plant_sim", "--connect", f"udpout:127.0.0.1:{ctrl}", "--connect",
+                      f"udpout:127.0.0.1:{gcs_port}", "--rudders", "realistic", "--dt", "0.01",
+                      "--until-disarmed", "--wait-timeout", "120")
+    try:
+        assert station.uploaded.wait(120) and station.error is None, station.error
+        ap = procs.run("autopilot", "--connect", f"udpin:127.0.0.1:{ctrl}", "--mission", "vehicle",
+                       "--rudders", "realistic", "--dt", "0.01", "--duration", "300",
+                       "--run-dir", str(tmp_path), timeout=600)
+        assert ap.returncode == 0, ap.stderr
+        sim.communicate(timeout=60)
+        assert sim.returncode == 0
+    finally:
+        station.stop.set()
+        station.join(30)
+        if sim.poll() is None:
+            sim.terminate()
+            sim.communicate(timeout=30)
+    r = json.loads((tmp_path / "summary.json").read_text())["route"]
+    assert r["complete"] and r["reached"] == r["waypoints"] == 4
+    assert station.error is None, station.error
+    seen = (station.reached, sorted(set(station.current)))
+    assert station.reached[:2] == [0, 1] and max(station.current) == 2, seen
+
+
+@pytest.mark.slow
+def test_a_vehicle_without_a_mission_ends_the_autopilot_with_one_line(tmp_path):
+    port = procs.free_port()
+    sim = procs.start("plant_sim", "--connect", f"udpout:127.0.0.1:{port}", "--rudders", "realistic",
+                      "--dt", "0.01", "--until-disarmed", "--wait-timeout", "60")
+    try:
+        ap = procs.run("autopilot", "--connect", f"udpin:127.0.0.1:{port}", "--mission", "vehicle",
+                       "--rudders", "realistic", "--dt", "0.01", "--run-dir", str(tmp_path), timeout=120)
+    finally:
+        sim.terminate()
+        sim.communicate(timeout=30)
+    assert ap.returncode == 3 and "Traceback" not in ap.stderr  # after the line saying it found the vehicle
+    errors = [ln for ln in ap.stderr.splitlines() if ln.startswith("auv-autopilot: error:")]
+    assert errors == ["auv-autopilot: error: the vehicle has no mission to fly (MISSION_COUNT 0); "
+                      "upload one first"]

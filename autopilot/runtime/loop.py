@@ -23,16 +23,18 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from autopilot.control.core import AutopilotCore, to_model
 from autopilot.recording.recorder import Recorder
-from autopilot.runtime import preflight
+from autopilot.runtime import mission_client, preflight
 from autopilot.runtime.actuation import Actuation
 from autopilot.runtime.authority_watch import AuthorityWatch
 from autopilot.runtime.intake import Intake, Poll, State
 from autopilot.runtime.loop_config import LoopConfig
+from autopilot.runtime.mission_client import ActiveItem
 from autopilot.runtime.session import Session
 from autopilot.runtime.supervisor import Supervisor
 from autopilot.runtime.timebase import TimeBase
@@ -45,7 +47,11 @@ from link.wire import sanity
 from link.wire.endpoint import Endpoint
 
 if TYPE_CHECKING:  # rerun is imported only by a process that records (its import takes 0.7 s)
+    from autopilot.control.navigator import Navigator
     from autopilot.recording.rerun_stream import Telemetry
+    from link.description.mission_files import Mission
+
+    Attach = Callable[[AutopilotCore, Mission], Navigator]  # Settings.attach_mission
 
 log = logging.getLogger(__name__)
 
@@ -72,8 +78,12 @@ class Interruptions:
 
 class ControlLoop:
     def __init__(self, cfg: LoopConfig, core: AutopilotCore, actuation: Actuation, endpoint: Endpoint,
-                 telemetry: Telemetry, clock: Clock = WALL, scale: Scale = NONDIMENSIONAL) -> None:
+                 telemetry: Telemetry, clock: Clock = WALL, scale: Scale = NONDIMENSIONAL,
+                 vehicle_mission: Attach | None = None) -> None:
         self.cfg, self.core, self.link, self.clock = cfg, core, endpoint, clock
+        # set: the vehicle's mission is downloaded before arming and flown (--mission vehicle)
+        self.vehicle_mission = vehicle_mission
+        self.active_item: ActiveItem | None = None  # the item flown, told to the vehicle
         self.session = Session(cfg, actuation, endpoint, clock, self._pump)
         # The wire is SI, the laws and run time the model's (link.description.scale.Scale): vehicle
         # seconds are model seconds times T = L / U
@@ -275,6 +285,8 @@ class ControlLoop:
                            self.core.controller.terms(), arrived, self.clock.now(), self._link_figures)
         if self.core.navigator is not None:
             self.recorder.route_step(t, self.core.desired)
+            if self.active_item is not None:
+                self.active_item.update(self.core.navigator.leg)
 
     def _send_all(self, messages: tuple[m.Message, ...]) -> None:
         for msg in messages:
@@ -347,6 +359,8 @@ class ControlLoop:
     # --- the run ------------------------------------------------------------------------
     def run(self) -> None:
         self.wait_for_vehicle()
+        if self.vehicle_mission is not None:
+            self._download_mission(self.vehicle_mission)
         if self.cfg.preflight:
             preflight.check(self.session)  # a state, fast enough: else no arming
         if not self.set_armed(True):
@@ -370,6 +384,17 @@ class ControlLoop:
         self._check_controller()
         self.set_armed(False)
         self.recorder.event(self.t, "disarmed")
+
+    def _download_mission(self, attach: Attach) -> None:
+        """The vehicle's mission, flown from here on; ArduPilot's item 0 is its home."""
+        assert self.vehicle is not None
+        ardupilot = self.session.vehicle_autopilot == m.MAV_AUTOPILOT_ARDUPILOTMEGA
+        mission = mission_client.download(self.link.send, self.link.receive, self._pump, self.clock.now,
+                                          self.vehicle, item0_home=ardupilot)
+        nav = attach(self.core, mission)
+        self.recorder.route(nav)
+        self.recorder.event(self.t, f"mission of {len(mission.items)} items downloaded from the vehicle")
+        self.active_item = ActiveItem(self.link.send, self.vehicle, first=1 if ardupilot else 0)
 
     def _check_controller(self) -> None:
         """A controller that said something non-finite is not flown on: disarm, and end the run."""

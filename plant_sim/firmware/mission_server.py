@@ -12,7 +12,7 @@ apart (mission, fence, rally: MAV_MISSION_TYPE), uploaded, downloaded and cleare
   its MISSION_ITEM_INT; MISSION_CLEAR_ALL with MISSION_ACK.
 - MISSION_SET_CURRENT and MAV_CMD_DO_SET_MISSION_CURRENT set the active item; MISSION_CURRENT is
   sent on every link when it changes and once a second, with the plan's size;
-  MISSION_ITEM_REACHED is sent for the item left when the active one moves past it.
+  MISSION_ITEM_REACHED is sent for each item left behind when the active one moves on.
 - Only the controller and the ground stations may upload, clear or set the current item (the
   parameters' rule: plant_sim.firmware.gate); anyone who addresses the vehicle may download.
 
@@ -174,14 +174,14 @@ class MissionServer:
 
     def set_current(self, seq: int) -> bool:
         """Make item `seq` (a download's numbering) the active one: False if there is none such.
-        An item passed on the way is reported reached."""
+        Each item passed on the way is reported reached."""
         total = len(self.listed(MISSION))
         if total and not 0 <= seq < total:
             return False
         before, self.current = self.current, seq
-        if seq > before:
+        for passed in range(before, seq):  # a turn may fly by a short leg's item
             for link in self.links:
-                link.send(m.MissionItemReached(before))
+                link.send(m.MissionItemReached(passed))
         self._say_current()
         return True
 
