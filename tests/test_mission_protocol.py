@@ -21,6 +21,7 @@ from link.wire import messages as m
 from link.wire.codec import PymavlinkCodec
 from plant_sim.firmware import mission_server as ms
 from tests import procs
+from tests.recordings import rrd_row_counts, rrd_static_paths
 from tests.test_flavors import GCS, Scene
 
 
@@ -248,6 +249,10 @@ def test_the_autopilot_flies_the_vehicles_mission_and_a_ground_station_sees_it_a
     assert station.error is None, station.error
     seen = (station.reached, sorted(set(station.current)))
     assert station.reached[:2] == [0, 1] and max(station.current) == 2, seen
+    # the recording: the mission as the route, and the active leg each time it changed (legs 0
+    # and 2: leg 1, 4 m across, is flown by in the turn back)
+    assert {"map/route", "map/route/waypoints"} <= rrd_static_paths(tmp_path / "autopilot.rrd")
+    assert rrd_row_counts(tmp_path / "autopilot.rrd")["map/active"] == len(set(station.current)) == 2
 
 
 @pytest.mark.slow

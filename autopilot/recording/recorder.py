@@ -39,7 +39,7 @@ class Recorder:
         self.tel, self.map_every, self.progress_every = tel, map_every, progress
         self.health = LinkHealth()
         self._nav: Navigator | None = None  # a route's, once drawn (route())
-        self._said, self._plans = 0, 0
+        self._said, self._plans, self._leg = 0, 0, -1
         self._last_arrival: float | None = None
         self._next_progress = progress or 0.0
 
@@ -89,7 +89,7 @@ class Recorder:
         """A route's legs and waypoints on the map (in the model's lengths, as the track is)."""
         w = nav.route.waypoints
         self.tel.polyline("map/route", [p.north for p in w], [p.east for p in w], points=True)
-        self._nav, self._said, self._plans = nav, 0, 0
+        self._nav, self._said, self._plans, self._leg = nav, 0, 0, -1
 
     def route_step(self, t: float, desired: tuple[float, float] | None) -> None:
         """After a step on a route: the navigator's new events and plans, where the reference
@@ -105,6 +105,10 @@ class Recorder:
         if m is not None and nav.progress.manoeuvres != self._plans:
             self._plans = nav.progress.manoeuvres
             self.tel.polyline("map/plan", m.track.x.tolist(), m.track.y.tolist(), t=t)
+        if nav.leg != self._leg:  # the leg (a mission's item) being flown, drawn over the route
+            self._leg = nav.leg
+            a, b = nav.legs[nav.leg].start, nav.legs[nav.leg].end
+            self.tel.polyline("map/active", [a.north, b.north], [a.east, b.east], t=t)
         if desired is not None and self.health.steps % self.map_every == 1:
             self.tel.path_point(t, "map/planned", desired[0], desired[1])
     def scalars(self, t: float, values: dict[str, float]) -> None:

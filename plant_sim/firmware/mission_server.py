@@ -16,10 +16,10 @@ apart (mission, fence, rally: MAV_MISSION_TYPE), uploaded, downloaded and cleare
 - Only the controller and the ground stations may upload, clear or set the current item (the
   parameters' rule: plant_sim.firmware.gate); anyone who addresses the vehicle may download.
 
-The flavors' conventions: ArduPilot's mission item 0 is home (AP_Mission: "the first command
-is the home position"), so an upload's item 0 is taken for home and not flown, and a
-download's item 0 is the vehicle's home; PX4 (and generic) keep the items as given, seq 0 the
-first to fly (PX4's mavlink_mission.cpp).
+The flavors' conventions: ArduPilot keeps its home as mission item 0 (its AP_Mission library,
+and mavlink.io's mission page on ArduPilot), so an upload's item 0 is taken for home and not
+flown, and a download's item 0 is the vehicle's home; PX4 (and generic) keep the items as
+given, seq 0 the first to fly (PX4's mavlink_mission.cpp).
 """
 
 from __future__ import annotations
