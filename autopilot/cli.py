@@ -177,8 +177,10 @@ def control(args: argparse.Namespace, settings: Settings, core: AutopilotCore, l
     if args.truth is not None:
         log_truth(tel, args.truth)
     vehicle_mission = settings.attach_mission if settings.run.mission == VEHICLE_MISSION else None
+    geodetic = settings.geodetic_mission()
     loop = ControlLoop(settings.loop, core, settings.actuation(), link, tel, scale=settings.scale,
-                       vehicle_mission=vehicle_mission)
+                       vehicle_mission=vehicle_mission,
+                       geodetic=None if geodetic is None else (geodetic, settings.attach_mission))
     start = WALL.now()
     try:
         settle_heap()

@@ -55,7 +55,7 @@ from autopilot.runtime.actuation import Actuation, ActuatorConfig
 from autopilot.runtime.loop import LoopConfig
 from link.config.options import OptionError, Options, Section, Table, build, opt
 from link.description.coefficients import PAPER, Coefficients, overridden
-from link.description.mission_files import Mission, MissionFileError
+from link.description.mission_files import GLOBAL_FRAMES, Mission, MissionFileError
 from link.description.mission_files import load as load_mission
 from link.description.rudders import RUDDERS, Rudders
 from link.description.scale import DT_RANGE_MODEL_S, SCALE, Scale
@@ -375,6 +375,15 @@ class Settings:
         plant = self.control.nominal()
         a, b = plant.A(), plant.B()
         return CurrentObserver((float(a[0, 0]), float(a[0, 1])), (float(b[0, 0]), float(b[0, 1])), u=1.0)
+
+    def geodetic_mission(self) -> Mission | None:
+        """The --mission file's mission if it has latitudes and longitudes: mapped again about
+        the vehicle's home once the vehicle is found (ControlLoop), since its local positions
+        are from its own origin, which the file's home need not be."""
+        if self.run.mission is None or self.run.mission == VEHICLE_MISSION:
+            return None
+        mission = load_mission(self.run.mission)  # read and checked once already (route())
+        return mission if any(i.frame in GLOBAL_FRAMES for i in mission.items) else None
 
     def attach_mission(self, core: AutopilotCore, mission: Mission) -> Navigator:
         """A mission downloaded from the vehicle (--mission vehicle), flown by `core` from now on."""

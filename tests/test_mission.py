@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pytest
 
 from autopilot.config import Settings
@@ -164,3 +165,29 @@ def test_a_mission_flown_over_udp_ends_at_its_last_item(tmp_path):
     assert max(r["overshoot"].values()) <= 0.2 and r["saturated_on_legs_s"] == 0.0
     # the legs' length (40 + 4 + 40.2 L) at about U, and the turns: well short of the 300 s asked
     assert 84.0 < s["steps"] * 0.01 < 150.0
+
+
+def _farthest_north(run_dir, *args: str) -> tuple[float, str]:
+    proc = procs.run("autopilot.launch.hil", "--rudders", "realistic", "--dt", "0.01", "--duration", "300",
+                     "--mission", "docs/missions/line-and-back.waypoints", "--run-dir", str(run_dir), *args,
+                     timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    r = json.loads((run_dir / "summary.json").read_text())["route"]
+    assert r["complete"] and r["reached"] == r["waypoints"] == 4
+    with np.load(run_dir / "vehicle_trace.npz") as trace:
+        return float(trace["x"].max()), proc.stderr
+
+
+@pytest.mark.slow
+def test_latitudes_and_longitudes_are_mapped_about_the_vehicles_home(tmp_path):
+    """The vehicle's home (its local origin) 0.0001 deg north of the file's: the items are mapped
+    about the vehicle's, which it says in HOME_POSITION, since its local positions are from
+    there. Known answer: the route's far end is 11.117 m nearer (pymap3d: waypoint 1 at 28.883 m
+    north of the vehicle's origin, not 40 m), so the turn back there takes the vehicle that much
+    less far north than in the run with the two homes together, to 0.1 m: the turn is the same
+    manoeuvre, begun from a leg 11 m shorter, whose capture has settled a little less (3.5 cm
+    apart here). Mapped about the file's home it would reach 40 m."""
+    together, _ = _farthest_north(tmp_path / "a")
+    apart, said = _farthest_north(tmp_path / "b", "--datum-lat", "47.0001")
+    assert "mission mapped about the vehicle's home (47.0001000, 8.0000000), 11.1 m from the file's" in said
+    assert apart == pytest.approx(together - (40.0 - 28.883), abs=0.1)

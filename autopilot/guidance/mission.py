@@ -9,8 +9,9 @@ in the horizontal plane at a speed it holds.
   line naming the item, its index and why.
 
 The route begins at home (the local origin) and goes through the items in turn. Global items
-(latitude, longitude) are mapped to north and east about the mission's home, the plan's
-plannedHomePosition or the waypoints file's item 0, by pymap3d's geodetic2ned on WGS84; local
+(latitude, longitude) are mapped to north and east about `mission.home` by pymap3d's
+geodetic2ned on WGS84: the file's home (the plan's plannedHomePosition, a waypoints file's item
+0) for the checks before arming, the vehicle's HOME_POSITION once it is found; local
 ones (MAV_FRAME_LOCAL_NED) are north and east in metres already. Altitude and depth are the
 vertical plane's, which the model does not have: they are ignored, with a warning.
 """

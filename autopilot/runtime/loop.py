@@ -21,6 +21,7 @@ recording (autopilot.recording.recorder). This module decides what to do:
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections.abc import Callable
@@ -79,10 +80,12 @@ class Interruptions:
 class ControlLoop:
     def __init__(self, cfg: LoopConfig, core: AutopilotCore, actuation: Actuation, endpoint: Endpoint,
                  telemetry: Telemetry, clock: Clock = WALL, scale: Scale = NONDIMENSIONAL,
-                 vehicle_mission: Attach | None = None) -> None:
+                 vehicle_mission: Attach | None = None,
+                 geodetic: tuple[Mission, Attach] | None = None) -> None:
         self.cfg, self.core, self.link, self.clock = cfg, core, endpoint, clock
         # set: the vehicle's mission is downloaded before arming and flown (--mission vehicle)
         self.vehicle_mission = vehicle_mission
+        self.geodetic = geodetic  # set: a file's mission, mapped again about the vehicle's home
         self.active_item: ActiveItem | None = None  # the item flown, told to the vehicle
         self.session = Session(cfg, actuation, endpoint, clock, self._pump)
         # The wire is SI, the laws and run time the model's (link.description.scale.Scale): vehicle
@@ -361,6 +364,8 @@ class ControlLoop:
         self.wait_for_vehicle()
         if self.vehicle_mission is not None:
             self._download_mission(self.vehicle_mission)
+        elif self.geodetic is not None:
+            self._remap_mission(*self.geodetic)
         if self.cfg.preflight:
             preflight.check(self.session)  # a state, fast enough: else no arming
         if not self.set_armed(True):
@@ -389,12 +394,31 @@ class ControlLoop:
         """The vehicle's mission, flown from here on; ArduPilot's item 0 is its home."""
         assert self.vehicle is not None
         ardupilot = self.session.vehicle_autopilot == m.MAV_AUTOPILOT_ARDUPILOTMEGA
-        mission = mission_client.download(self.link.send, self.link.receive, self._pump, self.clock.now,
-                                          self.vehicle, item0_home=ardupilot)
+        mission = mission_client.download(self._mission_link(), item0_home=ardupilot)
         nav = attach(self.core, mission)
         self.recorder.route(nav)
         self.recorder.event(self.t, f"mission of {len(mission.items)} items downloaded from the vehicle")
         self.active_item = ActiveItem(self.link.send, self.vehicle, first=1 if ardupilot else 0)
+
+    def _mission_link(self) -> mission_client.Download:
+        """The mission protocol's side of this link; what else comes meanwhile is dispatched."""
+        assert self.vehicle is not None
+        return mission_client.Download(self.link.send, self.link.receive, self._pump, self.clock.now,
+                                       self.vehicle)
+
+    def _remap_mission(self, mission: Mission, attach: Attach) -> None:
+        """A file's latitudes and longitudes about the vehicle's home (HOME_POSITION), where
+        its local positions are from, rather than about the file's."""
+        assert self.vehicle is not None
+        home = self._mission_link().home()
+        nav = attach(self.core, dataclasses.replace(mission, home=home))
+        self.recorder.route(nav)
+        text = f"mission mapped about the vehicle's home ({home[0]:.7f}, {home[1]:.7f})"
+        if mission.home is not None:
+            apart = math.hypot(*mission_client.offset(mission.home, home))
+            text += f", {apart:.1f} m from the file's"
+        log.info(text)
+        self.recorder.event(self.t, text)
 
     def _check_controller(self) -> None:
         """A controller that said something non-finite is not flown on: disarm, and end the run."""

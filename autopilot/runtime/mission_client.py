@@ -92,11 +92,8 @@ def _item_of(msg: m.Message, seq: int) -> bool:
     return isinstance(msg, m.MissionItemInt) and msg.seq == seq and msg.mission_type == 0
 
 
-def download(send: Callable[[m.Message], None], receive: Callable[[float], list[m.Received]],
-             pump: Callable[[list[m.Received]], None], now: Callable[[], float], vehicle: tuple[int, int],
-             item0_home: bool) -> mf.Mission:
+def download(d: Download, item0_home: bool) -> mf.Mission:
     """The vehicle's mission and home; ArduPilot's item 0 (`item0_home`) left out."""
-    d = Download(send, receive, pump, now, vehicle)
     home = d.home()
     items = d.items()
     flown = items[1:] if item0_home else items
@@ -104,6 +101,14 @@ def download(send: Callable[[m.Message], None], receive: Callable[[float], list[
         raise ControlLostError("the vehicle has no mission to fly (MISSION_COUNT "
                                f"{len(items)}); upload one first")
     return mf.Mission(tuple(as_item(x) for x in flown), home)
+
+
+def offset(a: tuple[float, float, float], b: tuple[float, float, float]) -> tuple[float, float]:
+    """North and east (m) of position `a` from `b` (lat, lon deg; WGS84, pymap3d)."""
+    import pymap3d
+
+    n, e, _ = pymap3d.geodetic2ned(a[0], a[1], 0.0, b[0], b[1], 0.0)
+    return float(n), float(e)
 
 
 class ActiveItem:
