@@ -90,12 +90,17 @@ def series_windows(t: FloatArray, x: FloatArray, steady: npt.NDArray[np.bool_], 
     return {"all": figures(t, x, dt), "steady": figures(t[steady], x[steady], dt_steady)}
 
 
+START_ZERO = 1e-12  # model units (L, rad): an initial error this small is no step to overshoot
+
+
 def overshoot(e: FloatArray) -> dict[str, float]:
     """The error's first swing past zero, as for a step response from e[0]: after the first
     sample of the other sign, the largest excursion of that sign ("overshoot", >= 0, in the
-    error's unit) and as a fraction of |e[0]| (NaN when e[0] is 0); 0 if it never crosses."""
+    error's unit) and as a fraction of |e[0]| (NaN when e[0] is 0: within START_ZERO, as a
+    capture's start is by construction, where the batched engine's rounding leaves 1e-17 and
+    the scalar one none); 0 if it never crosses."""
     e = np.asarray(e, dtype=float)
-    if len(e) == 0 or not np.isfinite(e[0]) or e[0] == 0.0:
+    if len(e) == 0 or not np.isfinite(e[0]) or abs(e[0]) <= START_ZERO:
         return {"overshoot": 0.0, "fraction": math.nan}
     other = -np.sign(e[0]) * e  # positive where e has crossed to the other side
     crossed = np.flatnonzero(other > 0)

@@ -111,7 +111,7 @@ class Running:
     def overshoot(self) -> tuple[np.ndarray, np.ndarray]:
         e0 = self.first
         assert e0 is not None
-        valid = np.isfinite(e0) & (e0 != 0.0)
+        valid = np.isfinite(e0) & (np.abs(e0) > metrics.START_ZERO)
         over = np.where(valid & self.crossed, self.worst, 0.0)
         with np.errstate(divide="ignore", invalid="ignore"):
             fraction = np.where(valid, np.where(self.crossed, self.worst / np.abs(e0), 0.0), math.nan)
