@@ -117,6 +117,9 @@ MIN_NOMINAL_SCALE = 0.01  # the controller's model a hundredth of the paper's, o
 
 
 VEHICLE_MISSION = "vehicle"  # --mission: the vehicle's own, downloaded over the mission protocol
+# vehicle lengths: a hold's least radius (LOITER_UNLIM), its six sides 5 L long, each long enough
+# to turn onto and off at 60 degrees a corner inside the manoeuvres' 60 % of the rudders
+HOLD_RADIUS_L = 5.0
 
 @dataclass(frozen=True, slots=True)
 class ControllerSettings:
@@ -360,7 +363,8 @@ class Settings:
                 return None  # downloaded once the vehicle is found (attach_mission)
             if self.run.mission is not None:
                 try:
-                    metres = mission_route(load_mission(self.run.mission), radius)
+                    hold = HOLD_RADIUS_L * self.scale.length
+                    metres = mission_route(load_mission(self.run.mission), radius, hold)
                 except ReferenceError as e:
                     raise OptionError(f"mission file {self.run.mission}: {e}") from None
                 return metres.scaled(self.scale.length)
@@ -388,7 +392,8 @@ class Settings:
     def attach_mission(self, core: AutopilotCore, mission: Mission) -> Navigator:
         """A mission downloaded from the vehicle (--mission vehicle), flown by `core` from now on."""
         try:
-            metres = mission_route(mission, DEFAULT_RADIUS_L * self.scale.length)
+            length = self.scale.length
+            metres = mission_route(mission, DEFAULT_RADIUS_L * length, HOLD_RADIUS_L * length)
         except ReferenceError as e:
             raise OptionError(f"the vehicle's mission: {e}") from None
         navigator = self.navigator(metres.scaled(self.scale.length))

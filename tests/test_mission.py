@@ -81,8 +81,8 @@ def test_local_items_and_acceptance_radii():
 @pytest.mark.parametrize(("items", "home", "message"), [
     ([_item(178, 2, [1, 2, -1, 0, 0, 0, 0])], (47, 8, 0),
      r"^item 0 \(MAV_CMD_DO_CHANGE_SPEED\): the vehicle holds its speed"),
-    ([_item(), _item(17)], (47, 8, 0),
-     r"^item 1 \(MAV_CMD_NAV_LOITER_UNLIM\): a hold circle is not flown yet"),
+    ([_item(), _item(17), _item()], (47, 8, 0),
+     r"^item 2 comes after the hold at item 1, and would never be flown"),
     ([_item(22)], (47, 8, 0), r"^item 0 \(MAV_CMD_NAV_TAKEOFF\): not an item this vehicle flies"),
     ([_item(), _item(20, 2, [0] * 7), _item()], (47, 8, 0),
      r"^item 2 comes after the return to launch at item 1, and would never be flown"),
@@ -191,3 +191,56 @@ def test_latitudes_and_longitudes_are_mapped_about_the_vehicles_home(tmp_path):
     apart, said = _farthest_north(tmp_path / "b", "--datum-lat", "47.0001")
     assert "mission mapped about the vehicle's home (47.0001000, 8.0000000), 11.1 m from the file's" in said
     assert apart == pytest.approx(together - (40.0 - 28.883), abs=0.1)
+
+
+def test_a_hold_is_a_polygon_about_its_point_flown_round_until_the_run_ends():
+    """LOITER_UNLIM at (30, 0) m, radius 6 m clockwise, after a waypoint at (20, 0): six
+    vertices 6 m from the centre, bearings growing by 60 degrees (clockwise), entered a quarter
+    round from the waypoint's bearing (180 - 90 = 90 degrees: east of the centre), and back to
+    the entry; the last leg turns onto the first of the hold. Counter-clockwise for a negative
+    radius; the least radius where the item's is smaller."""
+    m = mf.parse_plan(_plan([_item(frame=1, params=[0, 0, 0, 0, 20.0, 0.0, 0]),
+                             _item(17, 1, [0, 0, 6.0, 0, 30.0, 0.0, 0])], home=None))
+    r = gm.to_route(m, 0.5, hold=5.0)
+    corners = r.waypoints[2:]
+    assert len(corners) == gm.HOLD_SIDES + 1 and r.loop_from == 2
+    bearings = [math.degrees(math.atan2(c.east, c.north - 30.0)) % 360 for c in corners]
+    assert bearings == pytest.approx([90, 150, 210, 270, 330, 30, 90], abs=1e-9)
+    assert all(math.hypot(c.north - 30.0, c.east) == pytest.approx(6.0, abs=1e-12) for c in corners)
+    assert r.items == (0, 1, 1, 1, 1, 1, 1, 1)  # each leg's mission item: the hold's all item 1
+    ccw = gm.to_route(mf.parse_plan(_plan([_item(17, 1, [0, 0, -2.0, 0, 30.0, 0.0, 0])], home=None)),
+                      0.5, 5.0)
+    b = [math.degrees(math.atan2(c.east, c.north - 30.0)) % 360 for c in ccw.waypoints[1:]]
+    assert b[:3] == pytest.approx([270, 210, 150], abs=1e-9)  # from home's bearing 180, + 90
+    assert math.hypot(ccw.waypoints[1].north - 30.0, ccw.waypoints[1].east) == pytest.approx(5.0)
+
+
+def test_a_turn_of_nothing_is_held_not_divided_by():
+    """A manoeuvre's track of one state (a turn between legs on one line) samples as that state."""
+    from autopilot.guidance import manoeuvre as mv
+    from link.description.coefficients import PAPER
+
+    pilot = mv.Pilot.inside(PAPER, 0.4, 2.0, 0.6)
+    track = mv.fly(pilot, 3.0, 1.0, 2.0, (0.0, 0.0, 0.5), lambda *_: None, (0.0, 0.0), 10)
+    assert len(track.ts) == 1
+    x, y, *_, psi, r, _rdot, v = track.sample(7.0)
+    assert (x, y, psi, r, v) == (1.0, 2.0, 0.5, 0.0, 0.0)
+
+
+@pytest.mark.slow
+def test_a_hold_is_flown_round_its_point_until_duration(tmp_path):
+    """Over UDP: a waypoint, then a hold of 6 m about (30, 0) m. The run lasts its --duration
+    (the route never ends), and after the first lap the vehicle stays between 4.7 m (the
+    polygon's sides are 5.2 m from the centre) and 10.5 m (its turns at 60 % of the rudders
+    carry it outside the corners: 6.4-9.9 m measured), the rudders never saturated on a leg."""
+    (tmp_path / "hold.plan").write_text(_plan([_item(frame=1, params=[0, 0.5, 0, 0, 20.0, 0.0, 0]),
+                                               _item(17, 1, [0, 0, 6.0, 0, 30.0, 0.0, 0])], home=None))
+    proc = procs.run("autopilot.launch.hil", "--rudders", "realistic", "--dt", "0.01", "--duration", "150",
+                     "--mission", str(tmp_path / "hold.plan"), "--run-dir", str(tmp_path / "run"),
+                     timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert s["steps"] == 15000 and not s["route"]["complete"] and s["route"]["saturated_on_legs_s"] == 0.0
+    with np.load(tmp_path / "run" / "vehicle_trace.npz") as trace:
+        d = np.hypot(trace["x"] - 30.0, trace["y"])[len(trace["x"]) // 3:]
+    assert d.min() > 4.7 and d.max() < 10.5

@@ -107,11 +107,13 @@ class Navigator:
 
     def _next(self, k: int) -> int | None:
         """The leg the end of leg k turns onto: the next one, or past legs too short to turn
-        into and out of."""
+        into and out of; after the last, the route's loop (a hold), if it has one."""
         j = k + 1
+        if j == len(self.legs):
+            return self.route.loop_from
         while j < len(self.legs) - 1 and self.legs[j].length < self._lead_in_out(j):
             j += 1
-        return j if j < len(self.legs) else None
+        return j
 
     def _lead_in_out(self, j: int) -> float:
         """The length leg j needs: the leads of the turns onto it and off it."""

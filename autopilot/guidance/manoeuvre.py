@@ -177,6 +177,10 @@ class Track:
         psi and the position by cubic Hermite between the grid's values and their exact rates
         (the level held over the step), the rates of eqs (8)-(11) from those."""
         ts, xs, ys, ps, vs, rs, levels = self._rows
+        if len(ts) < 2:  # a turn between legs on one line: nothing to fly, its one state held
+            v, r, psi = vs[0], rs[0], ps[0]
+            return (xs[0], ys[0], *self.flight.rates(v, r, psi, 0.0), psi, r,
+                    self.flight.accelerations(v, r, 0.0)[1], v)
         k = min(max(int((t - ts[0]) / GRID), 0), len(ts) - 2)
         h = ts[k + 1] - ts[k]
         tau = min(max((t - ts[k]) / h, 0.0), 1.0)

@@ -63,7 +63,13 @@ class Leg:
 
 @dataclass(frozen=True, slots=True)
 class Route:
+    """Waypoints in turn; `loop_from`: the leg the last one turns onto, a hold flown until the
+    run ends (None: the route ends at its last waypoint); `items`: the mission item each leg
+    flies (None: not a mission)."""
+
     waypoints: tuple[Waypoint, ...]
+    loop_from: int | None = None
+    items: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         if len(self.waypoints) < 2:
@@ -71,6 +77,11 @@ class Route:
         for i, leg in enumerate(self.legs):
             if leg.length <= 1e-9:
                 raise RouteError(f"waypoints {i} and {i + 1} are the same point: a leg needs a length")
+        n = len(self.waypoints) - 1
+        if self.loop_from is not None and not 0 <= self.loop_from < n:
+            raise RouteError(f"a loop from leg {self.loop_from} of {n}")
+        if self.items is not None and len(self.items) != n:
+            raise RouteError(f"{len(self.items)} items for {n} legs")
 
     @property
     def legs(self) -> tuple[Leg, ...]:
@@ -80,7 +91,7 @@ class Route:
     def scaled(self, length: float) -> Route:
         """The route with every length divided by `length` (m: metres to the model's L)."""
         return Route(tuple(Waypoint(p.north / length, p.east / length, p.radius / length)
-                           for p in self.waypoints))
+                           for p in self.waypoints), self.loop_from, self.items)
 
 
 def _waypoint(row: dict[str, object], where: str, radius: float) -> Waypoint:

@@ -398,7 +398,8 @@ class ControlLoop:
         nav = attach(self.core, mission)
         self.recorder.route(nav)
         self.recorder.event(self.t, f"mission of {len(mission.items)} items downloaded from the vehicle")
-        self.active_item = ActiveItem(self.link.send, self.vehicle, first=1 if ardupilot else 0)
+        assert nav.route.items is not None  # a mission's route says which item each leg flies
+        self.active_item = ActiveItem(self.link.send, self.vehicle, 1 if ardupilot else 0, nav.route.items)
 
     def _mission_link(self) -> mission_client.Download:
         """The mission protocol's side of this link; what else comes meanwhile is dispatched."""

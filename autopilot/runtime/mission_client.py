@@ -113,14 +113,17 @@ def offset(a: tuple[float, float, float], b: tuple[float, float, float]) -> tupl
 
 class ActiveItem:
     """The mission item the route is flying, told to the vehicle when it changes: leg k of the
-    route (from waypoint k to k + 1, waypoint 0 being home) flies item k + `first`."""
+    route flies the mission's item `items[k]` (a hold's legs all its one), which is seq
+    items[k] + `first` on the vehicle (ArduPilot's home is its item 0)."""
 
-    def __init__(self, send: Callable[[m.Message], None], vehicle: tuple[int, int], first: int) -> None:
-        self.send, self.vehicle, self.first = send, vehicle, first
-        self.leg: int | None = None
+    def __init__(self, send: Callable[[m.Message], None], vehicle: tuple[int, int], first: int,
+                 items: tuple[int, ...]) -> None:
+        self.send, self.vehicle, self.first, self.items = send, vehicle, first, items
+        self.seq: int | None = None
 
     def update(self, leg: int) -> None:
-        if leg != self.leg:
-            self.leg = leg
-            seq = float(leg + self.first)
-            self.send(m.CommandLong(MAV_CMD_DO_SET_MISSION_CURRENT, (seq, 0, 0, 0, 0, 0, 0), *self.vehicle))
+        seq = self.items[leg] + self.first
+        if seq != self.seq:
+            self.seq = seq
+            self.send(m.CommandLong(MAV_CMD_DO_SET_MISSION_CURRENT, (float(seq), 0, 0, 0, 0, 0, 0),
+                                    *self.vehicle))
