@@ -245,3 +245,30 @@ def test_mavsdk_connects_reads_sets_arms_and_drives_the_rudders(tmp_path: Path) 
     assert v["accepted"]["targets"] >= len(s["stern"]) + len(s["bow"]) > 0, v["accepted"]
     assert v["mode"] == "OFFBOARD" and v["failsafes"] == 0 and math.isclose(v["failsafe_timeout_s"], 2.0), v
     check_trace(trace, s)
+
+
+async def arm_only(port: int) -> bool:
+    """MAVSDK as a ground station, as a new user starts it: discover, arm, see it armed, disarm."""
+    async with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as mav:
+        await mav.add_any_connection(f"udpin://127.0.0.1:{port}")
+        sysm = await within(mav.first_autopilot(timeout_s=DEADLINE), "first_autopilot", DEADLINE + 5)
+        assert sysm is not None, "no autopilot discovered"
+        tel, action = TelemetryAsync(sysm), ActionAsync(sysm)
+        await within(action.arm(), "action.arm")
+        armed = await first(tel.subscribe_armed(), bool, "telemetry armed")
+        await within(action.disarm(), "action.disarm")
+        return armed
+
+
+@pytest.mark.slow
+def test_mavsdk_arms_a_px4_vehicle_without_any_id_flags() -> None:
+    """auv-sim --flavor px4 as it starts by default takes MAVSDK's ground-station id (245)."""
+    port = free_port()
+    sim = start("plant_sim", "--flavor", "px4", "--mode", "realtime", "--dt", "0.01", "--duration", "120",
+                "--until-disarmed", "--connect", f"udpout:127.0.0.1:{port}")
+    err = LineWatcher(sim)
+    try:
+        assert asyncio.run(beside(arm_only(port), sim, err))
+        assert sim.wait(timeout=60) == 0, err.rest()  # until the disarm: ended by it
+    finally:
+        reap(sim)

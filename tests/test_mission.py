@@ -244,3 +244,16 @@ def test_a_hold_is_flown_round_its_point_until_duration(tmp_path):
     with np.load(tmp_path / "run" / "vehicle_trace.npz") as trace:
         d = np.hypot(trace["x"] - 30.0, trace["y"])[len(trace["x"]) // 3:]
     assert d.min() > 4.7 and d.max() < 10.5
+
+
+def test_a_plan_and_a_waypoints_file_of_one_mission_are_one_path_bit_for_bit(tmp_path):
+    """The example lawnmower plan written out as a QGC WPL 110 file (home as item 0, the items'
+    numbers as repr writes them, which float() reads back exactly): the two routes are equal."""
+    plan = mf.load("docs/missions/lawnmower.plan")
+    assert plan.home is not None
+    rows = ["QGC WPL 110", "\t".join(map(repr, (0, 1, 0, 16, 0.0, 0.0, 0.0, 0.0, *plan.home, 1)))]
+    for k, i in enumerate(plan.items, start=1):
+        rows.append("\t".join(map(repr, (k, 0, i.frame, i.command, *i.params, 1))))
+    (tmp_path / "lawnmower.waypoints").write_text("\n".join(rows) + "\n")
+    wpl = mf.load(tmp_path / "lawnmower.waypoints")
+    assert gm.to_route(wpl, 0.5) == gm.to_route(plan, 0.5)

@@ -212,28 +212,47 @@ class _Station(threading.Thread):
             self.gcs.close()
 
 
+# The vehicle's flavor: its mode and the autopilot's actuator profile. PX4 in real time with
+# --rudders realistic ends any run that starts with a capture ("not taking the rudder
+# commands": its actual rudders lag the prediction past FOLLOW_LAG_S), as it did before the
+# missions came (040fb43, auv-hil --flavor px4 --mode realtime --rudders realistic --reference
+# line): left out here until that is mended.
+FLAVOR_RUNS = {
+    "generic": (["--mode", "lockstep"], []),
+    "ardupilot": (["--flavor", "ardupilot", "--mode", "realtime"], ["--actuator", "do-set-servo"]),
+}
+
+
 @pytest.mark.slow
-def test_the_autopilot_flies_the_vehicles_mission_and_a_ground_station_sees_it_advance(tmp_path):
-    """Three parties over UDP: auv-sim with two links, a ground station (pymavlink) uploading the
-    line-and-back on the second, and auv-autopilot --mission vehicle on the first, which
-    downloads it, flies it to its end (exit 0) and sets the active item as it goes: the ground
-    station sees MISSION_ITEM_REACHED for items 0 and 1 (the short leg's, flown by in the turn
-    back) and MISSION_CURRENT reach item 2, the return."""
+@pytest.mark.parametrize("flavor", list(FLAVOR_RUNS))
+def test_the_autopilot_flies_the_vehicles_mission_and_a_ground_station_sees_it_advance(tmp_path, flavor):
+    """Three parties over UDP: auv-sim with two links, a ground station (pymavlink) uploading a
+    line out and back on the second (ArduPilot's with its home as item 0), and auv-autopilot
+    --mission vehicle on the first, which downloads it, flies it to its end (exit 0) and sets
+    the active item as it goes: the ground station sees one MISSION_ITEM_REACHED per waypoint
+    before the return (item 1, the short leg's, flown by in the turn back) and MISSION_CURRENT
+    reach the return. ArduPilot in real time (about 95 s), as its profiles are."""
     ctrl, gcs_port = procs.free_port(), procs.free_port()
-    mission = load_mission("docs/missions/line-and-back.waypoints")
     encoder = mavutil.mavlink.MAVLink(None)
-    items = [encoder.mission_item_int_encode(1, 1, k, i.frame, i.command, 0, 1, *i.params[:4],
-                                             round(i.x * 1e7), round(i.y * 1e7), i.z, 0)
-             for k, i in enumerate(mission.items)]
+    first = 1 if flavor == "ardupilot" else 0
+    # the line and back: out 40 m, 4 m across, and home, in the local frame (x, y: m times 1e4)
+    legs = [(16, 1, 40.0, 0.0), (16, 1, 40.0, -4.0), (20, 2, 0.0, 0.0)]
+    items = [encoder.mission_item_int_encode(1, 1, k + first, frame, command, 0, 1, 0, 0.5, 0, 0,
+                                             round(n * 1e4), round(e * 1e4), 0.0, 0)
+             for k, (command, frame, n, e) in enumerate(legs)]
+    if first:  # ArduPilot's item 0: its home
+        home = encoder.mission_item_int_encode(1, 1, 0, 0, 16, 0, 1, 0, 0, 0, 0, 470000000, 80000000, 0.0, 0)
+        items = [home, *items]
     station = _Station(gcs_port, items)
     station.start()
+    vehicle, actuator = FLAVOR_RUNS[flavor]
     sim = procs.start("plant_sim", "--connect", f"udpout:127.0.0.1:{ctrl}", "--connect",
                       f"udpout:127.0.0.1:{gcs_port}", "--rudders", "realistic", "--dt", "0.01",
-                      "--until-disarmed", "--wait-timeout", "120")
+                      "--until-disarmed", "--wait-timeout", "120", *vehicle)
     try:
         assert station.uploaded.wait(120) and station.error is None, station.error
         ap = procs.run("autopilot", "--connect", f"udpin:127.0.0.1:{ctrl}", "--mission", "vehicle",
-                       "--rudders", "realistic", "--dt", "0.01", "--duration", "300",
+                       "--rudders", "realistic", "--dt", "0.01", "--duration", "300", *actuator,
                        "--run-dir", str(tmp_path), timeout=600)
         assert ap.returncode == 0, ap.stderr
         sim.communicate(timeout=60)
@@ -245,14 +264,17 @@ def test_the_autopilot_flies_the_vehicles_mission_and_a_ground_station_sees_it_a
             sim.terminate()
             sim.communicate(timeout=30)
     r = json.loads((tmp_path / "summary.json").read_text())["route"]
-    assert r["complete"] and r["reached"] == r["waypoints"] == 4
+    # every item's waypoint reached; the route's start (home) too in lockstep, where the vehicle
+    # waits there; in real time it has run on past it while the mission went up and down
+    assert r["complete"] and r["waypoints"] == 4 and max(r["nearest"][1:]) < 0.5, r
+    assert flavor != "generic" or r["reached"] == 4
     assert station.error is None, station.error
     seen = (station.reached, sorted(set(station.current)))
-    assert station.reached[:2] == [0, 1] and max(station.current) == 2, seen
+    assert station.reached[:2] == [first, first + 1] and max(station.current) == first + 2, seen
     # the recording: the mission as the route, and the active leg each time it changed (legs 0
     # and 2: leg 1, 4 m across, is flown by in the turn back)
     assert {"map/route", "map/route/waypoints"} <= rrd_static_paths(tmp_path / "autopilot.rrd")
-    assert rrd_row_counts(tmp_path / "autopilot.rrd")["map/active"] == len(set(station.current)) == 2
+    assert rrd_row_counts(tmp_path / "autopilot.rrd")["map/active"] == 2
 
 
 @pytest.mark.slow
@@ -270,3 +292,34 @@ def test_a_vehicle_without_a_mission_ends_the_autopilot_with_one_line(tmp_path):
     errors = [ln for ln in ap.stderr.splitlines() if ln.startswith("auv-autopilot: error:")]
     assert errors == ["auv-autopilot: error: the vehicle has no mission to fly (MISSION_COUNT 0); "
                       "upload one first"]
+
+
+@pytest.mark.parametrize(("bad", "result"), [
+    (m.MissionItemInt(1, 77, 16, (0.0, 0.0, 0.0, 0.0), 470000000, 80000000, 0.0, 1, 1), ms.UNSUPPORTED_FRAME),
+    (m.MissionItemInt(1, 6, 16, (0.0, 0.0, 0.0, 0.0), 910000000, 80000000, 0.0, 1, 1), ms.INVALID_X),
+    (m.MissionItemInt(1, 6, 16, (0.0, 0.0, 0.0, 0.0), 470000000, -1810000000, 0.0, 1, 1), ms.INVALID_Y),
+    (m.MissionItemInt(1, 6, 16, (0.0, 0.0, 0.0, 0.0), 470000000, 80000000, float("nan"), 1, 1), ms.INVALID_Z),
+])
+def test_a_hostile_upload_is_refused_and_the_plan_kept(bad, result):
+    """A stored plan of 2 items; then an upload whose item 1 is in an unknown frame, off the
+    globe or at a NaN altitude: refused with the result naming it, and the 2 items stay."""
+    s = Scene("px4", duration=1.0)
+    _upload(s, _items(2), 0.1)
+    s.from_gcs(m.MissionCount(3, 1, 1), 0.3)
+    s.from_gcs(_items(1)[0], 0.32)
+    s.from_gcs(bad, 0.34)
+    s.from_gcs(m.MissionRequestList(1, 1), 0.5)
+    s.vehicle.run()
+    assert [a.type for a in _acks(s)] == [ms.ACCEPTED, result]
+    assert [c.count for _, c in s.link.sent_of(m.MissionCount)] == [2]
+
+
+def test_a_count_beyond_the_vehicles_room_is_no_space_and_the_plan_kept():
+    s = Scene("px4", duration=1.0)
+    _upload(s, _items(2), 0.1)
+    s.from_gcs(m.MissionCount(65535, 1, 1), 0.3)
+    s.from_gcs(m.MissionRequestList(1, 1), 0.5)
+    s.vehicle.run()
+    assert [a.type for a in _acks(s)] == [ms.ACCEPTED, ms.NO_SPACE]
+    assert [c.count for _, c in s.link.sent_of(m.MissionCount)] == [2]
+    assert [r.seq for t, r in s.link.sent_of(m.MissionRequestInt) if t > 0.25] == []  # nothing asked

@@ -7,7 +7,9 @@ apart (mission, fence, rally: MAV_MISSION_TYPE), uploaded, downloaded and cleare
   upload ends with MAV_MISSION_OPERATION_CANCELLED and the old plan kept. An item out of turn is
   asked for again (MAV_MISSION_INVALID_SEQUENCE is for a download past the end). A count over
   MAX_ITEMS is MAV_MISSION_NO_SPACE, a count of 0 clears. A second upload from someone else
-  while one runs is MAV_MISSION_DENIED.
+  while one runs is MAV_MISSION_DENIED. An item in a frame not known here, with a latitude or
+  longitude out of range or a non-finite altitude ends the upload with the MAV_MISSION_RESULT
+  that names it (UNSUPPORTED_FRAME, INVALID_PARAM5_X, _PARAM6_Y, _PARAM7), the plan kept.
 - Download: MISSION_REQUEST_LIST is answered with MISSION_COUNT, each MISSION_REQUEST_INT with
   its MISSION_ITEM_INT; MISSION_CLEAR_ALL with MISSION_ACK.
 - MISSION_SET_CURRENT and MAV_CMD_DO_SET_MISSION_CURRENT set the active item; MISSION_CURRENT is
@@ -27,6 +29,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from pymavlink.dialects.v20 import common as mavlink2
+
 from link.wire import messages as m
 from link.wire.endpoint import Endpoint
 from link.wire.watch import Periodic
@@ -36,8 +40,21 @@ MISSION_TYPES = (MISSION, FENCE, RALLY)
 MAX_ITEMS = 1000  # items a plan may hold: MAV_MISSION_NO_SPACE beyond
 ITEM_TIMEOUT_S = 1.5  # wall s: the protocol's default timeout for an item (mavlink.io)
 MAX_RETRIES = 5  # requests sent again before an upload is given up
-ACCEPTED, ERROR, NO_SPACE, DENIED = 0, 1, 4, 14
-INVALID_SEQUENCE, UNSUPPORTED, CANCELLED = 13, 3, 24  # MAV_MISSION_RESULT
+# MAV_MISSION_RESULT (common.xml, pymavlink's values)
+ACCEPTED = mavlink2.MAV_MISSION_ACCEPTED
+UNSUPPORTED_FRAME = mavlink2.MAV_MISSION_UNSUPPORTED_FRAME
+UNSUPPORTED = mavlink2.MAV_MISSION_UNSUPPORTED
+NO_SPACE = mavlink2.MAV_MISSION_NO_SPACE
+INVALID_X = mavlink2.MAV_MISSION_INVALID_PARAM5_X
+INVALID_Y = mavlink2.MAV_MISSION_INVALID_PARAM6_Y
+INVALID_Z = mavlink2.MAV_MISSION_INVALID_PARAM7
+INVALID_SEQUENCE = mavlink2.MAV_MISSION_INVALID_SEQUENCE
+DENIED = mavlink2.MAV_MISSION_DENIED
+CANCELLED = mavlink2.MAV_MISSION_OPERATION_CANCELLED
+# MAV_FRAME: the frames an item may be in here (global, local NED, and MISSION for commands
+# without a position)
+FRAMES = frozenset((0, 1, 2, 3, 5, 6, 10, 11))
+GLOBAL = frozenset((0, 3, 5, 6, 10, 11))
 MISSION_STATE_NO_MISSION, MISSION_STATE_NOT_STARTED, MISSION_STATE_ACTIVE, MISSION_STATE_COMPLETE = 1, 2, 3, 5
 MAV_CMD_DO_SET_MISSION_CURRENT = 224
 NAV_WAYPOINT, FRAME_GLOBAL = 16, 0
@@ -151,6 +168,11 @@ class MissionServer:
         if item.seq != len(u.items):
             self._ask(now)  # out of turn (a resend crossed our request): the one we need, again
             return
+        bad = _invalid(item)
+        if bad is not None:  # the upload ends, the plan kept (PX4's and ArduPilot's way)
+            self.upload = None
+            u.link.send(m.MissionAck(bad, *u.partner, u.mission_type))
+            return
         u.items.append(item)
         u.retries = 0
         if len(u.items) < u.count:
@@ -160,7 +182,7 @@ class MissionServer:
         kept = u.items[1:] if (u.mission_type == MISSION and self.item0_home) else u.items
         self.plans[u.mission_type] = [_renumbered(x, k) for k, x in enumerate(kept)]
         if u.mission_type == MISSION:
-            self.set_current(0)
+            self._restart()
         u.link.send(m.MissionAck(ACCEPTED, *u.partner, u.mission_type))
 
     def _clear(self, mission_type: int, rx: m.Received, link: Endpoint) -> None:
@@ -169,8 +191,14 @@ class MissionServer:
             return
         self.plans[mission_type] = []
         if mission_type == MISSION:
-            self.set_current(0)
+            self._restart()
         link.send(m.MissionAck(ACCEPTED, rx.system, rx.component, mission_type))
+
+    def _restart(self) -> None:
+        """A new (or no) mission: its first item current, nothing reached. ArduPilot's first to
+        fly is item 1, its home being item 0."""
+        self.current = 1 if self.item0_home and self.plans[MISSION] else 0
+        self._say_current()
 
     def set_current(self, seq: int) -> bool:
         """Make item `seq` (a download's numbering) the active one: False if there is none such.
@@ -211,3 +239,18 @@ class MissionServer:
 def _renumbered(item: m.MissionItemInt, seq: int) -> m.MissionItemInt:
     return m.MissionItemInt(seq, item.frame, item.command, item.params, item.x, item.y, item.z,
                             autocontinue=item.autocontinue, mission_type=item.mission_type)
+
+
+def _invalid(item: m.MissionItemInt) -> int | None:
+    """The MAV_MISSION_RESULT that refuses `item`, None if it may be kept: a frame this vehicle
+    does not know, a latitude or longitude out of range, a non-finite altitude."""
+    if item.frame not in FRAMES:
+        return UNSUPPORTED_FRAME
+    if item.frame in GLOBAL:
+        if not -900_000_000 <= item.x <= 900_000_000:
+            return INVALID_X
+        if not -1_800_000_000 <= item.y <= 1_800_000_000:
+            return INVALID_Y
+    if not math.isfinite(item.z):
+        return INVALID_Z
+    return None
