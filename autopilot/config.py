@@ -353,8 +353,9 @@ class Settings:
                              navigator=navigator, observer=observer)
 
     def route(self) -> Route | None:
-        """The route flown (model lengths): the waypoints file's, or the line of --reference line
-        (open-ended) where a capture is on; None for the paper's references."""
+        """The route flown (model lengths): the waypoints file's, the mission file's (about its
+        own home, until the vehicle's is known), or the line of --reference line (open-ended)
+        where a capture is on; None for the paper's references and for --mission vehicle."""
         radius = DEFAULT_RADIUS_L * self.scale.length
         try:
             if self.run.waypoints is not None:
@@ -390,7 +391,8 @@ class Settings:
         return mission if any(i.frame in GLOBAL_FRAMES for i in mission.items) else None
 
     def attach_mission(self, core: AutopilotCore, mission: Mission) -> Navigator:
-        """A mission downloaded from the vehicle (--mission vehicle), flown by `core` from now on."""
+        """`mission` flown by `core` from now on: the vehicle's (--mission vehicle), or a file's
+        mapped again about the vehicle's home."""
         try:
             length = self.scale.length
             metres = mission_route(mission, DEFAULT_RADIUS_L * length, HOLD_RADIUS_L * length)
