@@ -15,6 +15,7 @@ In process, exact: the HEARTBEAT custom_mode encodings, the refusal windows and 
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 import time
@@ -250,3 +251,21 @@ def test_the_twin_follows_a_rate_limited_rudder_and_not_a_still_one():
         if stamp > aw.FOLLOW_LAG_S * 1e6:  # once the first commands are older than the lag allowed
             assert not twin.follows(stamp + 10_000, 0.0, 0.0)  # a still rudder is not ours
     assert twin.follows(10**9, 0.0, 0.0) is None  # no command of ours in the span: no verdict
+
+
+def test_the_twin_holds_the_last_command_over_a_gap_and_moves_the_next_one_period():
+    """A second of neutral setpoints a tenth of a second apart (PX4's proof of life, stamped
+    with the last state), then full commands each period (0.01 s): the rudders are still at 0
+    when the first full command comes, and move one period's worth at its stamp, as the
+    vehicle's do: the lag, 0.1 s, would take it 1 - e^-0.1 = 0.095 of the way, and the rate
+    limit, 2 rad/s of 0.4 rad, allows 0.05 of full scale a period. Once the twin took the whole
+    gap for the first command's and ran 0.5 of the way, and a capture's first reports 'did not
+    follow' (PX4 in real time with --rudders realistic ended such runs)."""
+    twin = aw.Twin(Rudders(limit=0.4, rate_limit=2.0, time_constant=0.1, full_scale=0.4), 0.4)
+    for k in range(10):
+        twin.command(100_000 * k, 0.0, 0.0, 0.01)
+    twin.command(1_000_000, 1.0, -1.0, 0.01)
+    first = min(1.0 - math.exp(-0.1), 2.0 / 0.4 * 0.01)  # the lag's share, capped by the rate
+    assert first == 0.05
+    assert twin.history[-1][1:] == pytest.approx((first, -first), abs=1e-12)
+    assert twin.follows(1_000_000, first, -first) and not twin.follows(1_000_000, 0.5, -0.5)

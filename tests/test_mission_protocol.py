@@ -212,13 +212,10 @@ class _Station(threading.Thread):
             self.gcs.close()
 
 
-# The vehicle's flavor: its mode and the autopilot's actuator profile. PX4 in real time with
-# --rudders realistic ends any run that starts with a capture ("not taking the rudder
-# commands": its actual rudders lag the prediction past FOLLOW_LAG_S), as it did before the
-# missions came (040fb43, auv-hil --flavor px4 --mode realtime --rudders realistic --reference
-# line): left out here until that is mended.
+# The vehicle's flavor: its mode and the autopilot's actuator profile.
 FLAVOR_RUNS = {
     "generic": (["--mode", "lockstep"], []),
+    "px4": (["--flavor", "px4", "--mode", "realtime"], ["--actuator", "do-set-actuator"]),
     "ardupilot": (["--flavor", "ardupilot", "--mode", "realtime"], ["--actuator", "do-set-servo"]),
 }
 
@@ -231,7 +228,7 @@ def test_the_autopilot_flies_the_vehicles_mission_and_a_ground_station_sees_it_a
     --mission vehicle on the first, which downloads it, flies it to its end (exit 0) and sets
     the active item as it goes: the ground station sees one MISSION_ITEM_REACHED per waypoint
     before the return (item 1, the short leg's, flown by in the turn back) and MISSION_CURRENT
-    reach the return. ArduPilot in real time (about 95 s), as its profiles are."""
+    reach the return. PX4 and ArduPilot in real time (about 95 s each), as their profiles are."""
     ctrl, gcs_port = procs.free_port(), procs.free_port()
     encoder = mavutil.mavlink.MAVLink(None)
     first = 1 if flavor == "ardupilot" else 0

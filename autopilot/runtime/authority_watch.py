@@ -114,21 +114,33 @@ class Twin:
         self.history: deque[tuple[int, float, float]] = deque(maxlen=HISTORY)
         self.angles = [0.0, 0.0]
         self.last_us: int | None = None
+        self.held = (0.0, 0.0)  # the last command, in force until the next
 
     def reset(self) -> None:
         self.history.clear()
-        self.angles, self.last_us = [0.0, 0.0], None
+        self.angles, self.last_us, self.held = [0.0, 0.0], None, (0.0, 0.0)
 
-    def command(self, stamp_us: int, cs: float, cb: float) -> None:
-        """Our command for the state stamped `stamp_us`: the rudders one interval after it."""
-        h = (stamp_us - self.last_us) * 1e-6 if self.last_us is not None and stamp_us > self.last_us else 0.01
+    def command(self, stamp_us: int, cs: float, cb: float, period: float = 0.01) -> None:
+        """Our command for the state stamped `stamp_us`: the rudders one interval (`period`,
+        vehicle s) after it. A longer gap since the last command is the last command held
+        over all but that interval: after a second of neutral setpoints (PX4's proof of life)
+        the first command moves the rudders for one period, not for the whole second."""
+        gap = (stamp_us - self.last_us) * 1e-6 if self.last_us is not None and stamp_us > self.last_us \
+            else period
+        h = min(gap, period)
+        if gap > h:
+            self._move(self.held, gap - h)
+        self._move((cs, cb), h)
+        self.held, self.last_us = (cs, cb), stamp_us
+        self.history.append((stamp_us, self.angles[0], self.angles[1]))
+
+    def _move(self, command: tuple[float, float], h: float) -> None:
+        """The rudders after `h` vehicle s of `command`: limit, lag (exact), rate limit."""
         gain = 1.0 if self.tau is None else 1.0 - math.exp(-h / self.tau)
         step = self.rate * h
-        for i, c in enumerate((cs, cb)):
+        for i, c in enumerate(command):
             target = max(-self.limit, min(self.limit, max(-1.0, min(1.0, c))))
             self.angles[i] += max(-step, min(step, gain * (target - self.angles[i])))
-        self.last_us = stamp_us
-        self.history.append((stamp_us, self.angles[0], self.angles[1]))
 
     def follows(self, at_us: int, actual_s: float, actual_b: float) -> bool | None:
         """Whether actual rudders reported at vehicle time `at_us` show one of our commands of
@@ -196,12 +208,14 @@ class AuthorityWatch:
             self.changed_at, self.changed_to = now, hb.custom_mode
 
     # --- rudders -----------------------------------------------------------------------
-    def sent(self, stamp_us: int, alpha_s: float, alpha_b: float) -> None:
+    def sent(self, stamp_us: int, alpha_s: float, alpha_b: float, period: float = 0.01) -> None:
+        """A command sent for the state stamped `stamp_us`; `period`: the control period
+        (vehicle s)."""
         if not self.watching:
             return
         self.counts["sent"] += 2 if self.profile is Profile.DO_SET_SERVO else 1
         fs = self.full_scale
-        self.twin.command(stamp_us, m.to_normalized(alpha_s, fs), m.to_normalized(alpha_b, fs))
+        self.twin.command(stamp_us, m.to_normalized(alpha_s, fs), m.to_normalized(alpha_b, fs), period)
 
     def ack(self, ack: m.CommandAck, now: float) -> None:
         if not self.watching or ack.command != RUDDER_COMMANDS.get(self.profile) or \

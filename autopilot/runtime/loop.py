@@ -282,7 +282,7 @@ class ControlLoop:
                 self.recorder.event(t, "non-finite controller output: neutral sent, run ended", "WARN")
             alpha_s = alpha_b = 0.0
         self._last_command = self.act.messages(state.stamp_us, alpha_s, alpha_b)
-        self.authority.sent(state.stamp_us, alpha_s, alpha_b)
+        self.authority.sent(state.stamp_us, alpha_s, alpha_b, self.timebase.period)
         self._send_all(self._last_command)
         self.recorder.step(meas, north, (alpha_s, alpha_b), self.core.last,
                            self.core.controller.terms(), arrived, self.clock.now(), self._link_figures)
@@ -298,7 +298,7 @@ class ControlLoop:
     def _send_neutral(self) -> None:
         """Neutral rudders, stamped with the last state controlled on (the profile's messages)."""
         self._send_all(self.act.messages(max(self.intake.last_us, 0), 0.0, 0.0))
-        self.authority.sent(max(self.intake.last_us, 0), 0.0, 0.0)
+        self.authority.sent(max(self.intake.last_us, 0), 0.0, 0.0, self.timebase.period)
 
     def _link_figures(self) -> dict[str, float]:
         """For the recording's once-a-second link health (asked only then)."""
