@@ -25,13 +25,11 @@ from link.wire import messages as m
 ITEM_TIMEOUT_S = 1.5  # wall s before a request is sent again (the protocol's default)
 MAX_RETRIES = 5
 HOME_POSITION = 242
-MAV_CMD_DO_SET_MISSION_CURRENT = 224
-GLOBAL_FRAMES = mf.GLOBAL_FRAMES
 
 
 def _position(item: m.MissionItemInt) -> tuple[float, float]:
     """x and y as mission_files' items hold them: degrees in the global frames, metres else."""
-    scale = 1e-7 if item.frame in GLOBAL_FRAMES else 1e-4
+    scale = 1e-7 if item.frame in mf.GLOBAL_FRAMES else 1e-4
     return item.x * scale, item.y * scale
 
 
@@ -125,5 +123,5 @@ class ActiveItem:
         seq = self.items[leg] + self.first
         if seq != self.seq:
             self.seq = seq
-            self.send(m.CommandLong(MAV_CMD_DO_SET_MISSION_CURRENT, (float(seq), 0, 0, 0, 0, 0, 0),
+            self.send(m.CommandLong(m.MAV_CMD_DO_SET_MISSION_CURRENT, (float(seq), 0, 0, 0, 0, 0, 0),
                                     *self.vehicle))

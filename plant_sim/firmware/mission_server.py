@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from link.description import mission_files as mf
 from link.wire import messages as m
 from link.wire.endpoint import Endpoint
 from link.wire.watch import Periodic
@@ -51,12 +52,8 @@ INVALID_Z = mavlink2.MAV_MISSION_INVALID_PARAM7
 INVALID_SEQUENCE = mavlink2.MAV_MISSION_INVALID_SEQUENCE
 DENIED = mavlink2.MAV_MISSION_DENIED
 CANCELLED = mavlink2.MAV_MISSION_OPERATION_CANCELLED
-# MAV_FRAME: the frames an item may be in here (global, local NED, and MISSION for commands
-# without a position)
-FRAMES = frozenset((0, 1, 2, 3, 5, 6, 10, 11))
-GLOBAL = frozenset((0, 3, 5, 6, 10, 11))
 MISSION_STATE_NO_MISSION, MISSION_STATE_NOT_STARTED, MISSION_STATE_ACTIVE, MISSION_STATE_COMPLETE = 1, 2, 3, 5
-MAV_CMD_DO_SET_MISSION_CURRENT = 224
+MAV_CMD_DO_SET_MISSION_CURRENT = m.MAV_CMD_DO_SET_MISSION_CURRENT
 NAV_WAYPOINT, FRAME_GLOBAL = 16, 0
 
 
@@ -244,9 +241,9 @@ def _renumbered(item: m.MissionItemInt, seq: int) -> m.MissionItemInt:
 def _invalid(item: m.MissionItemInt) -> int | None:
     """The MAV_MISSION_RESULT that refuses `item`, None if it may be kept: a frame this vehicle
     does not know, a latitude or longitude out of range, a non-finite altitude."""
-    if item.frame not in FRAMES:
+    if item.frame not in mf.POSITION_FRAMES:
         return UNSUPPORTED_FRAME
-    if item.frame in GLOBAL:
+    if item.frame in mf.GLOBAL_FRAMES:
         if not -900_000_000 <= item.x <= 900_000_000:
             return INVALID_X
         if not -1_800_000_000 <= item.y <= 1_800_000_000:
