@@ -17,6 +17,7 @@ from autopilot.control.frames import Frame
 from autopilot.control.navigator import Navigator
 from autopilot.controllers.base import Controller, Measurement, saturate
 from autopilot.guidance import capture
+from autopilot.guidance import manoeuvre as mv
 from autopilot.guidance.reference import Reference
 from link import signals as sig
 from link.description.scale import Scale
@@ -152,7 +153,8 @@ class AutopilotCore:
         local = nav.frame.of(meas)
         if self.estimator is not None:
             local = self.estimator(local, dt)
-        alpha_s, alpha_b = self.controller.update(local, ref, dt)
+        law_view = local._replace(v=local.v - mv.current_across(current, meas.psi))
+        alpha_s, alpha_b = self.controller.update(law_view, ref, dt)
         alpha_s, alpha_b, self.saturated = saturate(alpha_s, alpha_b, self.full_scale)
         self._alpha = (alpha_s, alpha_b)
         e_y, e_psi = local.y - ref.y_d, local.psi - ref.psi_d

@@ -98,6 +98,8 @@ class Navigator:
         self._ahead: mv.Manoeuvre | None = None  # the next turn, planned on the leg
         self.trim = [0.0, 0.0]  # L, rad: taken off the leg's y_d and psi_d (note)
         self._untrimmed: ReferenceSample | None = None  # the leg's reference this step, once captured
+        self._given: ReferenceSample | None = None  # the reference the law was given this step
+        self.errors = (0.0, 0.0)  # L, rad: the law's errors from it (note)
         self.off_track = 0.0  # L: the vehicle's cross-track error from the manoeuvre's path (right +)
         self._lag = 0.0  # model s: how far the manoeuvre's point abeam of the vehicle is behind its clock
         self._crab_current = (0.0, 0.0)
@@ -203,7 +205,8 @@ class Navigator:
             self._turn(meas)
         elif self._crab_moved() and not self._captured(meas.t) and meas.t - self._planned_at >= REPLAN_GAP:
             self._join(meas, "the current moved")
-        return self._leg(meas.t) if self.manoeuvre is None else self._follow(meas)
+        self._given = self._leg(meas.t) if self.manoeuvre is None else self._follow(meas)
+        return self._given
 
     def _leg(self, t: float) -> ReferenceSample:
         """The leg's reference at t, trimmed once its capture has ended: on a model that is off,
@@ -211,7 +214,8 @@ class Navigator:
         heading and 1e-3 L), which the trim, integrated from them in note(), takes out."""
         if not self._captured(t):
             self._untrimmed = None
-            return self.reference(t)
+            s = self.reference(t)
+            return s._replace(y_d=s.y_d - self.trim[0], psi_d=s.psi_d - self.trim[1])
         # the crab of the current estimate as it is now, rather than as it was planned with
         crab = mv.crab(self.target.course, self.current, self.pilot.u)
         self._untrimmed = ReferenceSample(0.0, 0.0, 0.0, crab, 0.0, 0.0)
@@ -244,6 +248,8 @@ class Navigator:
         vehicle is (from the side it came from), saturation off the manoeuvres, and the trim's
         integral of the errors from the leg's own reference (held while saturated)."""
         self.alpha = alpha
+        if self._given is not None:
+            self.errors = (local.y - self._given.y_d, local.psi - self._given.psi_d)
         ref = self._untrimmed
         if ref is not None and self.manoeuvre is None and not saturated:
             for i, e in enumerate((local.y - ref.y_d, local.psi - ref.psi_d)):
@@ -273,8 +279,13 @@ class Navigator:
         local = self.frame.of(meas)
         vc_side = mv.current_across(self.current, meas.psi)
         ydot_d = local.ydot - (meas.v - vc_side - v) * math.cos(local.psi)  # the plan's sway
+        # the track was flown in the current estimated when it was planned: its heading holds
+        # its course in that current, and in today's estimate it needs the crab's difference
+        # (without it the line of sight settles at the off-track that turns by that difference)
+        planned = self.manoeuvre.track.current
+        drift = mv.crab(course, self.current, self.pilot.u) - mv.crab(course, planned, self.pilot.u)
         return ReferenceSample(local.y, ydot_d, -xdd * s + ydd * c,
-                               psi - th - math.atan(self.off_track / LOOKAHEAD), r, rdot)
+                               psi - th + drift - math.atan(self.off_track / LOOKAHEAD), r, rdot)
 
     def replan(self, meas: Measurement, reason: str) -> bool:
         """A new reference from the vehicle's state onto the leg it is joining; False when one
@@ -324,6 +335,10 @@ class Navigator:
         """`plan` the reference of the leg being joined, in the leg's `frame`, from now."""
         leg = self.target
         local = frame.of(meas)
+        if self.manoeuvre is not None:
+            # the law's steady errors at the manoeuvre's end (its model's) carried as the leg's
+            # trim, so that its command does not jump when the capture zeroes them
+            self.trim = [min(max(e, -m), m) for e, m in zip(self.errors, TRIM_MAX, strict=True)]
         self.frame, self.reference, self.manoeuvre = frame, plan, None
         self._planned(meas.t, (f"capture of leg {leg.index} ({reason}): cross-track "
                                f"{local.y:.3g} L, heading {math.degrees(local.psi):.3g} deg off"))
