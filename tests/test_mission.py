@@ -16,6 +16,7 @@ from autopilot.guidance import route as rt
 from link.config.options import OptionError
 from link.description import mission_files as mf
 from tests import procs
+from tests.recordings import rrd_statics
 
 REALISTIC = {"limit": 0.4, "rate_limit": 2.0, "time_constant": 0.1}
 WGS84_A, WGS84_F = 6378137.0, 1 / 298.257223563
@@ -167,30 +168,35 @@ def test_a_mission_flown_over_udp_ends_at_its_last_item(tmp_path):
     assert 84.0 < s["steps"] * 0.01 < 150.0
 
 
-def _farthest_north(run_dir, *args: str) -> tuple[float, str]:
+def _farthest_north(run_dir, *args: str) -> tuple[float, float, str]:
+    """(the vehicle's farthest north, waypoint 1's north as the recording drew it, stderr), m."""
     proc = procs.run("autopilot.launch.hil", "--rudders", "realistic", "--dt", "0.01", "--duration", "300",
                      "--mission", "docs/missions/line-and-back.waypoints", "--run-dir", str(run_dir), *args,
                      timeout=600)
     assert proc.returncode == 0, proc.stderr
     r = json.loads((run_dir / "summary.json").read_text())["route"]
     assert r["complete"] and r["reached"] == r["waypoints"] == 4
+    drawn = rrd_statics(run_dir / "autopilot.rrd")["map/route/waypoints"]["Points2D:positions"][0]
     with np.load(run_dir / "vehicle_trace.npz") as trace:
-        return float(trace["x"].max()), proc.stderr
+        return float(trace["x"].max()), -float(drawn[1][1]), proc.stderr  # the map draws (east, -north)
 
 
 @pytest.mark.slow
 def test_latitudes_and_longitudes_are_mapped_about_the_vehicles_home(tmp_path):
     """The vehicle's home (its local origin) 0.0001 deg north of the file's: the items are mapped
     about the vehicle's, which it says in HOME_POSITION, since its local positions are from
-    there. Known answer: the route's far end is 11.117 m nearer (pymap3d: waypoint 1 at 28.883 m
-    north of the vehicle's origin, not 40 m), so the turn back there takes the vehicle that much
-    less far north than in the run with the two homes together, to 0.1 m: the turn is the same
-    manoeuvre, begun from a leg 11 m shorter, whose capture has settled a little less (3.5 cm
-    apart here). Mapped about the file's home it would reach 40 m."""
-    together, _ = _farthest_north(tmp_path / "a")
-    apart, said = _farthest_north(tmp_path / "b", "--datum-lat", "47.0001")
+    there. Known answer: waypoint 1 at 28.883 m north of the vehicle's origin (pymap3d), not
+    40 m, and the vehicle flies there: its farthest north is the waypoint's plus the turn's
+    swing past it (a few metres; the turn's shape, a turn back or two turns, is chosen by the
+    corners it passes, which differ as the return leg does). Mapped about the file's home it
+    would reach 40 m."""
+    together, wp_together, _ = _farthest_north(tmp_path / "a")
+    apart, wp_apart, said = _farthest_north(tmp_path / "b", "--datum-lat", "47.0001")
     assert "mission mapped about the vehicle's home (47.0001000, 8.0000000), 11.1 m from the file's" in said
-    assert apart == pytest.approx(together - (40.0 - 28.883), abs=0.1)
+    assert wp_together == pytest.approx(40.0, abs=0.01) and wp_apart == pytest.approx(28.883, abs=0.01)
+    for farthest, wp in ((together, wp_together), (apart, wp_apart)):
+        assert 0.0 < farthest - wp < 4.5
+    assert apart < together - 10.0
 
 
 def test_a_hold_is_a_polygon_about_its_point_flown_round_until_the_run_ends():

@@ -69,7 +69,10 @@ def test_a_leg_at_60_degrees_is_flown_as_the_same_leg_heading_north(tmp_path):
     # the same errors to float32 rounding of the wire (ODOMETRY's fields), whatever the axes
     assert np.max(np.abs(np.array(a.e_y) - np.array(b.e_y))) < 1e-5
     assert np.max(np.abs(np.array(a.alpha_b_cmd) - np.array(b.alpha_b_cmd))) < 1e-3
-    assert np.max(np.abs(a.e_y)) > 1e-5  # and the errors are not trivially zero
+    assert np.max(np.abs(np.array(a.e_psi) - np.array(b.e_psi))) < 1e-5
+    # and the errors are not trivially zero (a manoeuvre, quicker than a capture from 10 degrees,
+    # leaves the sway channel no position error: the heading's carries the test)
+    assert np.max(np.abs(a.e_psi)) > 1e-3
 
 
 @pytest.fixture(scope="module")
@@ -187,7 +190,9 @@ def test_the_lawnmower_over_udp_in_lockstep_is_the_co_simulation_s(tmp_path):
     assert max(r["overshoot"].values()) <= 0.2 and r["saturated_on_legs_s"] == 0.0 and r["replans"] == 0
     counts = rrd_row_counts(tmp_path / "autopilot.rrd")
     assert {"map/route", "map/route/waypoints"} <= rrd_static_paths(tmp_path / "autopilot.rrd")
-    assert counts["map/plan"] == r["manoeuvres"] == 5  # one per turn
+    # one per turn, and the start's: 30 degrees off the first leg, a manoeuvre (6.6 L/U) is
+    # quicker than the capture (20 L/U)
+    assert counts["map/plan"] == r["manoeuvres"] == 6
     assert counts["events"] >= r["events"] and counts["map/planned"] == counts["map/actual"] > 100
 
 

@@ -47,8 +47,7 @@ ABEAM_STEP = 0.5  # model s: the most the point abeam moves off the manoeuvre's 
 TRIM_GAIN = 0.5  # per model s: the leg's integral action on the law's steady errors
 TRIM_MAX = (0.05, math.radians(2.0))  # L, rad: the most the trim moves the leg's reference
 ABEAM_SNAP = 1e-6  # model s: a move of the point abeam smaller than this is noise (the total is re-measured)
-QUICK = (0.5, 5.0)  # L, model s: a capture this far off and longer is weighed against a manoeuvre
-# (nearer, a manoeuvre is a loop), the quicker flown
+QUICK = 5.0  # model s: a capture longer than this is weighed against a manoeuvre, the quicker flown
 NEAR = (0.05, math.radians(3.0))  # cross-track (L), heading (rad): a start the law takes up unplanned
 
 
@@ -178,14 +177,18 @@ class Navigator:
 
     def _onto(self, start: mv.Start, target: Leg, current: tuple[float, float],
               overshoot: float = mv.OVERSHOOT) -> mv.Manoeuvre:
-        """The manoeuvre from `start` onto target's line: a single turn back where the vehicle
-        heads against it from across, sized to land (mv.turn_back), else the quickest plan
-        that swings past the line by `overshoot` at most (a turn between legs; inf: an approach)."""
+        """The manoeuvre from `start` onto target's line: between legs (a finite `overshoot`), a
+        single turn back where the vehicle heads against it from across, sized to land
+        (mv.turn_back), else the quickest plan that swings past the line by `overshoot` at most;
+        an approach (inf), the quicker of the two."""
+        back = None
         if abs(math.remainder(target.course - start.psi, 2.0 * math.pi)) > TURN_BACK:
-            m = mv.turn_back(start, target.line, self.pilot, self.turn_back_amp, current)
-            if m is not None:
-                return m
-        return mv.plan_onto(start, target.line, self.pilot, current, overshoot)
+            back = mv.turn_back(start, target.line, self.pilot, self.turn_back_amp, current)
+            if back is not None and math.isfinite(overshoot):
+                return back
+        quickest = mv.plan_onto(start, target.line, self.pilot, current, overshoot)
+        # an approach is judged by its time alone: a turn back sized to the distance is a slow one
+        return back if back is not None and back.track.end <= quickest.track.end else quickest
 
     # -- each step -------------------------------------------------------------------------------
 
@@ -322,8 +325,7 @@ class Navigator:
             except ReferenceError:  # on the line already, the errors left to the law; else a manoeuvre
                 near = abs(local.y) < NEAR[0] and abs(local.psi - crab) < NEAR[1]
                 plan = LineReference(crab) if near else None
-            slow = isinstance(plan, capture.CaptureReference) and plan.end - meas.t > QUICK[1]
-            if slow and abs(local.y) > QUICK[0]:
+            if isinstance(plan, capture.CaptureReference) and plan.end - meas.t > QUICK:
                 m = self._manoeuvre_onto(meas, reason)
                 if m.track.end < plan.end:
                     return self._fly(meas, reason, m)

@@ -476,7 +476,7 @@ def turn_back(start: Start, line: Line, pilot: Pilot, amp_max: float,
     quicker)."""
     side = math.copysign(1.0, float(line.across(start.x, start.y)) or 1.0)
     final = line.course + crab(line.course, current, pilot.u)
-    turn = side * abs(math.remainder(final - start.psi, TAU))  # towards the line
+    turn = side * ((side * (final - start.psi)) % TAU)  # towards the line, however far that is
     final = start.psi + turn
 
     def landing(amp: float) -> tuple[Track, float]:
