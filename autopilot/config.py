@@ -307,6 +307,7 @@ FEASIBLE_WINDOW = 30.0  # model s of the path whose demand is judged before armi
 # Of the rudders' limits a planned turn may ask; the law's feedback has the rest. With the realistic
 # rudders' 0.1 s lag, FL at lambda = 5 tracks turns at 0.6 within 1e-3 L and saturates past 0.65.
 MANOEUVRE_FRACTION = 0.6
+FIRST_TURN_FRACTION = 0.85  # of the rudders' limits: an approach's first turn, where a straight follows
 CURRENT_TAU = 5.0  # model s: the current estimate's low-pass
 
 
@@ -464,7 +465,8 @@ class Settings:
         route, authority = route or self.route(), self.authority()
         if route is None or authority is None:
             return None
-        pilot = Pilot.inside(authority.plant, authority.limit, authority.rate_limit, MANOEUVRE_FRACTION)
+        pilot = Pilot.inside(authority.plant, authority.limit, authority.rate_limit, MANOEUVRE_FRACTION,
+                             first_fraction=FIRST_TURN_FRACTION)
         return Navigator(route, pilot, authority, open_end=self.route_option() is None)
 
     def route_option(self) -> str | None:

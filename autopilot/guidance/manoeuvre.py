@@ -59,7 +59,9 @@ LEVELS = 73  # first headings tried, over a full turn each way (5 degrees apart)
 @dataclass(frozen=True, slots=True)
 class Pilot:
     """The planning pilot on the law's model `plant` at speed u (model units): rudders along
-    the corner `e`, |a| <= amp (rad), |a'| <= rate (rad per model s)."""
+    the corner `e`, |a| <= amp (rad), |a'| <= rate (rad per model s); an approach's first turn,
+    where a straight follows it, at `first` times both (the straight takes out what the law's
+    lag behind a quicker turn leaves, where the turn onto the line has nothing after it)."""
 
     plant: Coefficients
     u: float
@@ -67,14 +69,26 @@ class Pilot:
     rate: float
     e: tuple[float, float]
     gain: float  # rad per model s of steady yaw rate per rad of a
+    first: float = 1.0
 
     @classmethod
     def inside(cls, plant: Coefficients, limit: float, rate_limit: float | None, fraction: float,
-               u: float = 1.0) -> Pilot:
+               u: float = 1.0, first_fraction: float | None = None) -> Pilot:
         turn = steady_turn(plant, limit, u)  # the corner of the rudders' box that turns most
         rate = math.inf if rate_limit is None else fraction * rate_limit
         e = (turn.alpha[0] / limit, turn.alpha[1] / limit)
-        return cls(plant, u, fraction * limit, rate, e, turn.r / limit)
+        first = 1.0 if first_fraction is None else first_fraction / fraction
+        return cls(plant, u, fraction * limit, rate, e, turn.r / limit, first)
+
+    @property
+    def quick(self) -> Pilot:
+        """The pilot of an approach's first turn."""
+        return dataclasses.replace(self, amp=self.amp * self.first, rate=self.rate * self.first, first=1.0)
+
+    @property
+    def plain(self) -> Pilot:
+        """This pilot with no quicker first turn (a turn between legs)."""
+        return dataclasses.replace(self, first=1.0)
 
     @property
     def omega(self) -> float:
@@ -212,13 +226,14 @@ def fly(pilot: Pilot, t0: float, x0: float, y0: float, state0: tuple[float, floa
     """Fly the model from (x0, y0) and [v, r, psi] at t0 for at most `steps` grid steps, the
     pilot steering to target(state, x, y, t)."""
     flight = Flight(pilot, current)
+    quick = pilot.quick
     s, x, y, t, a = tuple(float(c) for c in state0), x0, y0, t0, 0.0
     rows, levels = [(t, x, y, *s)], []
     for _ in range(steps):
         goal = target(s, x, y, t)
         if goal is None:
             break
-        a = _command(pilot, goal - s[2], s[1], a)
+        a = _command(quick if getattr(target, "quick", False) else pilot, goal - s[2], s[1], a)
         s, x, y = flight.step(s, x, y, a)
         t += GRID
         rows.append((t, x, y, *s))
@@ -343,8 +358,10 @@ def _candidates(start: Start, line: Line, pilot: Pilot, final: float,
                 current: tuple[float, float]) -> list[tuple[float, float, float, float]]:
     """(time, first heading, switch across, final heading) of the turn-straight-turn and turn-turn
     plans that land on `line` by the turn table's arithmetic; `switch` is the cross-track at which
-    the second turn starts (NaN: as soon as the first has settled)."""
+    the second turn starts (NaN: as soon as the first has settled). A turn-straight-turn's first
+    turn is its quick pilot's (Pilot.first)."""
     tab = turn_table(pilot)
+    quick = tab if pilot.first == 1.0 else turn_table(pilot.quick)
     c0 = float(line.across(start.x, start.y))
     vc_c = current_across(current, line.course)
     found = []
@@ -353,19 +370,20 @@ def _candidates(start: Start, line: Line, pilot: Pilot, final: float,
         dpsi1 = dpsi1 + direction * ((direction * (final - start.psi)) % (TAU / (LEVELS - 1)))
         mid = start.psi + dpsi1
         dpsi2 = np.remainder(final - mid + math.pi, TAU) - math.pi
-        x1, y1, t1 = tab.at(dpsi1)
         x2, y2, t2 = tab.at(dpsi2)
-        _, c1 = _rotate(x1, y1, start.psi, line.course)
         _, c2 = _rotate(x2, y2, mid, line.course)
         turn2 = c2 + vc_c * t2  # what the second turn moves across, current and all
-        c_mid = c0 + c1 + vc_c * t1  # where the straight begins
         rate = pilot.u * np.sin(mid - line.course) + vc_c  # across, along the straight
         crossing = np.abs(rate) > 0.1 * pilot.u
-        straight = np.where(crossing, -(c_mid + turn2) / np.where(crossing, rate, 1.0), -1.0)
+        xq, yq, tq = quick.at(dpsi1)
+        c_quick = c0 + _rotate(xq, yq, start.psi, line.course)[1] + vc_c * tq  # where the straight begins
+        straight = np.where(crossing, -(c_quick + turn2) / np.where(crossing, rate, 1.0), -1.0)
         ok = (straight >= 0.0) & (straight <= STRAIGHT_MAX)
         for k in np.flatnonzero(ok):
-            found.append((float(t1[k] + straight[k] + t2[k]), float(mid[k]), float(-turn2[k]),
+            found.append((float(tq[k] + straight[k] + t2[k]), float(mid[k]), float(-turn2[k]),
                           float(mid[k] + dpsi2[k])))
+        x1, y1, t1 = tab.at(dpsi1)
+        c_mid = c0 + _rotate(x1, y1, start.psi, line.course)[1] + vc_c * t1
         land = c_mid + turn2  # with no straight: the Dubins-type turn where it changes sign
         for k in np.flatnonzero(np.abs(land) < LANDED):
             found.append((float(t1[k] + t2[k]), float(mid[k]), math.nan, float(mid[k] + dpsi2[k])))
@@ -377,24 +395,28 @@ def _candidates(start: Start, line: Line, pilot: Pilot, final: float,
     return found
 
 
-def _phases(line: Line, first: float, final: float, switch: float) -> Target:
+class _Phases:
     """Steer to `first` until settled there and (with a switch) the cross-track has reached
-    `switch`; then to `final` until settled."""
-    state = {"second": False, "from": None}
+    `switch`; then to `final` until settled. `quick` while the first is flown with a straight
+    after it (Pilot.first)."""
 
-    def target(s: tuple[float, float, float], x: float, y: float, t: float) -> float | None:
+    def __init__(self, line: Line, first: float, final: float, switch: float) -> None:
+        self.line, self.first, self.final, self.switch = line, first, final, switch
+        self.second, self._from = False, None
+        self.quick = not math.isnan(switch)
+
+    def __call__(self, s: tuple[float, float, float], x: float, y: float, t: float) -> float | None:
         v, r, psi = s
-        if not state["second"]:
-            c = float(line.across(x, y))
-            if state["from"] is None:
-                state["from"] = c - switch if not math.isnan(switch) else 0.0
-            reached = math.isnan(switch) or (c - switch) * state["from"] <= 0.0
-            if (reached and settled(first - psi, r)) or (reached and not math.isnan(switch)):
-                state["second"] = True
+        if not self.second:
+            c = float(self.line.across(x, y))
+            if self._from is None:
+                self._from = c - self.switch if not math.isnan(self.switch) else 0.0
+            reached = math.isnan(self.switch) or (c - self.switch) * self._from <= 0.0
+            if (reached and settled(self.first - psi, r)) or (reached and not math.isnan(self.switch)):
+                self.second, self.quick = True, False
             else:
-                return first
-        return None if settled(final - psi, r) and abs(v) < SETTLED_V else final
-    return target
+                return self.first
+        return None if settled(self.final - psi, r) and abs(v) < SETTLED_V else self.final
 
 
 def plan_onto(start: Start, line: Line, pilot: Pilot, current: tuple[float, float] = (0.0, 0.0),
@@ -403,7 +425,10 @@ def plan_onto(start: Start, line: Line, pilot: Pilot, current: tuple[float, floa
     course plus the crab, flown on the model from the start's own state: of the TRIED quickest
     by the turn table, the first that lands within LAND of the line and swings no more than
     `overshoot` (model lengths) past it; failing that, the best landed, the least swing. With a
-    `score`, all TRIED are flown and the lowest score of those that land is taken instead."""
+    `score`, all TRIED are flown and the lowest score of those that land is taken instead. A turn
+    between legs (a finite `overshoot`) has no quicker first turn."""
+    if math.isfinite(overshoot):
+        pilot = pilot.plain
     final = line.course + crab(line.course, current, pilot.u)
     final = start.psi + math.remainder(final - start.psi, TAU)  # the continuous heading nearest
     options = _candidates(start, line, pilot, final, current)
@@ -428,7 +453,7 @@ def fly_plan(start: Start, line: Line, pilot: Pilot, plan: Plan,
              current: tuple[float, float] = (0.0, 0.0)) -> Manoeuvre:
     """The manoeuvre of `plan` (planned once, for a start like this one) flown from `start`, its
     landing corrected as plan_onto's is: a turn between legs planned before the run."""
-    pilot, final = dataclasses.replace(pilot, amp=plan.amp), start.psi + plan.final
+    pilot, final = dataclasses.replace(pilot, amp=plan.amp, first=1.0), start.psi + plan.final
     if plan.single:
         return Manoeuvre(_single_turn(start, line, pilot, final, current), line, final, plan)
     steps = int(2 * TURN_MAX / GRID + STRAIGHT_MAX / GRID)
@@ -444,7 +469,7 @@ def _refined(start: Start, line: Line, pilot: Pilot, current: tuple[float, float
 
     def flown(first: float, switch: float) -> tuple[Track, float]:
         tr = fly(pilot, start.t, start.x, start.y, (start.v, start.r, start.psi),
-                 _phases(line, first, final, switch), current, steps)
+                 _Phases(line, first, final, switch), current, steps)
         return tr, float(line.across(tr.x[-1], tr.y[-1]))
 
     track, c_end = flown(first, switch)
