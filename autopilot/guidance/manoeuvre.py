@@ -224,7 +224,8 @@ Target = Callable[[tuple[float, float, float], float, float, float], float | Non
 def fly(pilot: Pilot, t0: float, x0: float, y0: float, state0: tuple[float, float, float],
         target: Target, current: tuple[float, float], steps: int) -> Track:
     """Fly the model from (x0, y0) and [v, r, psi] at t0 for at most `steps` grid steps, the
-    pilot steering to target(state, x, y, t)."""
+    pilot steering to target(state, x, y, t): its quick pilot while the target says `quick`
+    (an approach's first turn, _Phases)."""
     flight = Flight(pilot, current)
     quick = pilot.quick
     s, x, y, t, a = tuple(float(c) for c in state0), x0, y0, t0, 0.0
