@@ -153,7 +153,8 @@ class AutopilotCore:
         local = nav.frame.of(meas)
         if self.estimator is not None:
             local = self.estimator(local, dt)
-        law_view = local._replace(v=local.v - mv.current_across(current, meas.psi))
+        law_view = Measurement(local.t, local.y, local.psi, local.v - mv.current_across(current, meas.psi),
+                               local.r, local.ydot, local.ydd, local.psidd, local.x, local.xdot)
         alpha_s, alpha_b = self.controller.update(law_view, ref, dt)
         alpha_s, alpha_b, self.saturated = saturate(alpha_s, alpha_b, self.full_scale)
         self._alpha = (alpha_s, alpha_b)

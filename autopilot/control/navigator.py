@@ -218,7 +218,10 @@ class Navigator:
         if not self._captured(t):
             self._untrimmed = None
             s = self.reference(t)
-            return s._replace(y_d=s.y_d - self.trim[0], psi_d=s.psi_d - self.trim[1])
+            if not (self.trim[0] or self.trim[1]):
+                return s
+            return ReferenceSample(s.y_d - self.trim[0], s.ydot_d, s.ydd_d, s.psi_d - self.trim[1],
+                                   s.psidot_d, s.psidd_d)
         # the crab of the current estimate as it is now, rather than as it was planned with
         crab = mv.crab(self.target.course, self.current, self.pilot.u)
         self._untrimmed = ReferenceSample(0.0, 0.0, 0.0, crab, 0.0, 0.0)
