@@ -308,7 +308,6 @@ FEASIBLE_WINDOW = 30.0  # model s of the path whose demand is judged before armi
 # rudders' 0.1 s lag, FL at lambda = 5 tracks turns at 0.6 within 1e-3 L and saturates past 0.65.
 MANOEUVRE_FRACTION = 0.6
 FIRST_TURN_FRACTION = 0.85  # of the rudders' limits: an approach's first turn, where a straight follows
-CURRENT_TAU = 5.0  # model s: the current estimate's low-pass
 
 
 @dataclass(frozen=True, slots=True)
@@ -436,8 +435,7 @@ class Settings:
         """The current's estimate a route is crabbed and planned with, on the nominal model."""
         plant = self.control.nominal()
         a, b = plant.A(), plant.B()
-        return CurrentObserver((float(a[0, 0]), float(a[0, 1])), (float(b[0, 0]), float(b[0, 1])), u=1.0,
-                               tau=CURRENT_TAU)
+        return CurrentObserver((float(a[0, 0]), float(a[0, 1])), (float(b[0, 0]), float(b[0, 1])), u=1.0)
 
     def geodetic_mission(self) -> Mission | None:
         """The --mission file's mission if it has latitudes and longitudes: mapped again about

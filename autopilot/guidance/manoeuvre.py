@@ -362,7 +362,7 @@ def _candidates(start: Start, line: Line, pilot: Pilot, final: float,
     the second turn starts (NaN: as soon as the first has settled). A turn-straight-turn's first
     turn is its quick pilot's (Pilot.first)."""
     tab = turn_table(pilot)
-    quick = tab if pilot.first == 1.0 else turn_table(pilot.quick)
+    quick = turn_table(pilot.quick)  # the same table, cached, where there is no quicker first turn
     c0 = float(line.across(start.x, start.y))
     vc_c = current_across(current, line.course)
     found = []
