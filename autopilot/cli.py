@@ -195,11 +195,13 @@ def open_telemetry(args: argparse.Namespace, run_dir: Path, layout: Layout | Non
     return tel
 
 
-# The autopilot polls for datagrams that have been coming within 10 busy waits (2 ms), after
-# its command and after other datagrams (Endpoint's patience): at 1 kHz a state comes 0.9 ms
-# after the command, and sleeping through that doubled the p99 state-to-command latency; at
-# 50 Hz (19 ms) the wait sleeps, which took 1.3 % of a core off (tests/benchmarks/cpu.py).
-PATIENCE = (10.0, 10.0)
+# The autopilot polls for datagrams that have been coming within 2 busy waits (0.4 ms), after
+# its command and after other datagrams (Endpoint's patience): a lockstep vehicle answers
+# within that, and a sleeper's wake-up would cost it the step. A real-time state comes most of
+# a period later (0.9 ms at 1 kHz), which a 0.2 ms poll does not reach: sleeping there took the
+# 1 kHz run from 34 % to 16 % of a core, its state-to-command latency unchanged within the
+# runs' spread (tests/benchmarks/cpu.py).
+PATIENCE = (2.0, 2.0)
 
 
 def main(argv: list[str] | None = None) -> int:

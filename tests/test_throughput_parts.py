@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from autopilot.cli import PATIENCE
 from autopilot.recording.rerun_stream import Telemetry
 from link.program.clock import SimClock
 from link.wire import messages as m
@@ -188,13 +189,15 @@ def _waits_polled(patience: tuple[float, float] | None, lags: list[float]) -> li
 
 
 def test_a_wait_sleeps_through_a_peer_that_answers_late_and_polls_again_when_it_is_quick():
-    """With the autopilot's patience (10 busy waits: 2 ms), a peer whose answers come 5 ms after
-    each command is waited for asleep once most of the recent waits were that long, but for a
-    probe one wait in PROBE_EVERY; answers back within the busy wait bring the polling back."""
-    slow, quick = 5e-3, 0.0
-    polled = _waits_polled((10.0, 10.0), [slow] * 60 + [quick] * 20)
+    """With the autopilot's patience (2 busy waits: 0.4 ms), a peer whose answers come 0.9 ms
+    after each command (a 1 kHz real-time vehicle) is waited for asleep once most of the recent
+    waits were that long, but for a probe one wait in PROBE_EVERY; answers back within the busy
+    wait (a lockstep vehicle) bring the polling back."""
+    slow, quick = 0.9e-3, 0.0
+    polled = _waits_polled(PATIENCE, [slow] * 60 + [quick] * 20)
     assert all(polled[:8])  # a peer not yet known to be slow: polled for, as before
     settled = polled[30:60]
     assert 1 <= sum(settled) <= len(settled) // PROBE_EVERY + 1  # the probes only
     assert all(polled[64:])  # quick again: polled for again within a few answers
+    assert all(_waits_polled(PATIENCE, [0.1e-3] * 40))  # within the busy wait: always polled
     assert all(_waits_polled(None, [slow] * 40))  # by default every wait polls, as before
