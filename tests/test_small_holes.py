@@ -28,6 +28,7 @@ from plant_sim.firmware.publisher import Publisher
 from plant_sim.model.plant import PlantState
 from tests.harness import intrude
 from tests.procs import free_port
+from tests.recordings import rrd_series
 
 # --- (a) udpout binds the interface that routes to the target, not every interface ---------
 
@@ -215,6 +216,35 @@ def test_kill_9_leaves_complete_rrd_segments_that_rerun_verifies_and_reads(tmp_p
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="RRD file has no footer")
         assert sum(c.num_rows for c in RrdReader(main).stream() if str(c.entity_path) == "/e_y") > 0
+
+
+def _threads() -> int:
+    """Threads of this process, rerun's native ones included (threading sees only Python's)."""
+    return len(list(Path("/proc/self/task").iterdir()))
+
+
+def test_segments_rotate_without_growing_threads_and_hold_every_sample_once(tmp_path):
+    """60 rotations of the crash segments: the threads do not grow with them (a stream a
+    segment left two rerun threads behind each), and the finished segments hold the samples
+    sent into them, each once, with none missing between them."""
+    from autopilot.recording.rerun_stream import Telemetry
+
+    clock = SimClock()
+    with Telemetry(tmp_path / "r.rrd", clock=clock, segment_s=0.5, batch_size=20) as tel:
+        for k in range(3000):
+            clock.advance(0.01)
+            tel.scalars(0.01 * k, {"e_y": float(k)})
+            if k % 25 == 0:
+                tel.settle()  # each rotation done before the next is due
+            if k == 300:
+                before = _threads()
+        tel.settle()
+        assert _threads() <= before + 1, (before, _threads())
+        files = sorted((tmp_path / "r.segments").glob("*.rrd"))
+        assert len(files) >= 55, len(files)
+        values = np.concatenate([rrd_series(f, "e_y")[1] for f in files[:-1]])  # the newest: open
+    np.testing.assert_array_equal(values, np.arange(len(values), dtype=float))
+    assert len(values) > 2500
 
 
 def test_clean_close_leaves_no_segments(tmp_path):

@@ -542,11 +542,14 @@ class Telemetry:
                 self._seg.log(entity, archetype, static=True)  # type: ignore[arg-type]
 
     def _rotate(self) -> None:
-        """Start the next crash segment, then finish the previous one (its footer written: a
-        complete file from then on). Done on a thread of its own: opening a stream and finishing
-        a file take milliseconds (1-4 ms measured, more on a busy machine) that a control loop at
-        100 Hz must not stall for. Until the next segment is ready the loop's data still goes
-        to the previous one, so segments overlap and never leave a gap."""
+        """Start the next crash segment: the segments' stream swaps its file sink, which finishes
+        the previous file (its footer written: a complete file from then on). Done on a thread
+        of its own: the swap flushes the stream and finishes a file, milliseconds (1-4 ms
+        measured, more on a busy machine) that a control loop at 100 Hz must not stall for.
+        Every sample goes to the one file that is the sink when it is sent, so the segments
+        leave no gap. One stream for all the segments: rerun 0.41 keeps two threads and about
+        0.4 MB alive for every RecordingStream ever made, disconnected or not (2 threads and
+        430 kB a stream, measured over 200), which a stream a segment grew without bound."""
         assert self.rrd_path is not None and self._segment_s is not None
         directory = self.rrd_path.with_name(self.rrd_path.stem + ".segments")
         path = directory / f"{len(self._seg_files):04d}-{self._recording_id[:8]}.rrd"
@@ -568,7 +571,9 @@ class Telemetry:
             thread.join(CLOSE_TIMEOUT_S)
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            seg = rr.RecordingStream(self._app, recording_id=self._recording_id)
+            seg = rr.RecordingStream(self._app, recording_id=self._recording_id) if first else self._seg
+            if seg is None:  # closed meanwhile (close() waits for this thread; a guard all the same)
+                return
             seg.set_sinks(rr.FileSink(path))
         except (OSError, RuntimeError) as err:  # the main file goes on; only the crash copy stops
             logger.warning("rerun crash segments stopped: cannot write %s: %s", path, err)
@@ -583,10 +588,7 @@ class Telemetry:
             seg.send_blueprint(self._first_blueprint())
         for entity, archetype in statics.items():
             seg.log(entity, archetype, static=True)  # type: ignore[arg-type]
-        old, self._seg = self._seg, seg
-        if old is not None:
-            old.flush(timeout_sec=CLOSE_TIMEOUT_S)
-            old.disconnect()
+        self._seg = seg
 
     def settle(self) -> None:
         """Wait for the segment rotations under way (close() does; so may a test)."""
