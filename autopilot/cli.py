@@ -199,8 +199,8 @@ def open_telemetry(args: argparse.Namespace, run_dir: Path, layout: Layout | Non
 # its command and after other datagrams (Endpoint's patience): a lockstep vehicle answers
 # within that, and a sleeper's wake-up would cost it the step. A real-time state comes most of
 # a period later (0.9 ms at 1 kHz), which a 0.2 ms poll does not reach: sleeping there took the
-# 1 kHz run from 34 % to 16 % of a core, its state-to-command latency unchanged within the
-# runs' spread (tests/benchmarks/cpu.py).
+# 1 kHz run from 30 % to 12 % of a core, its state-to-command latency unchanged within the
+# runs' spread (tests/benchmarks/cpu.py; the runs in docs/testing.md, CPU).
 PATIENCE = (2.0, 2.0)
 
 
