@@ -58,7 +58,20 @@ def test_tlog_holds_expected_messages(hil_run):
     assert counts[("SET_ACTUATOR_CONTROL_TARGET", 191)] == STEPS
     assert counts[("HEARTBEAT", 1)] >= 1 and counts[("HEARTBEAT", 191)] >= 1
     assert counts[("COMMAND_ACK", 1)] >= 2  # arm and disarm
-    for kind in ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "SERVO_OUTPUT_RAW",
-                 "ACTUATOR_OUTPUT_STATUS"):
-        assert counts[(kind, 1)] == STEPS // 20 + 1, kind
+    # ACTUATOR_OUTPUT_STATUS, read, at the vehicle's 50 Hz: k = 0, 20, ..., 2000
+    assert counts[("ACTUATOR_OUTPUT_STATUS", 1)] == STEPS // 20 + 1
     assert counts[("SYS_STATUS", 1)] >= 1
+    # What the autopilot does not read, slowed to 1 Hz once 0.5 s of vehicle time showed what
+    # comes (autopilot.runtime.streams): every 20 steps up to then, then at k = 1000 and 2000.
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["streams"] == dict.fromkeys(
+        ("GLOBAL_POSITION_INT", "SERVO_OUTPUT_RAW", "ATTITUDE", "LOCAL_POSITION_NED"), "accepted")
+    stamps = {kind: [] for kind in summary["streams"]}
+    for msg in tlog_messages(run_dir / "vehicle.tlog"):
+        if msg.get_type() in stamps and msg.get_srcComponent() == 1:
+            ms = msg.time_usec // 1000 if hasattr(msg, "time_usec") else msg.time_boot_ms  # SERVO_...: us
+            stamps[msg.get_type()].append(ms)
+    for kind, got in stamps.items():
+        fast = int(np.argmax(np.diff(got) != 20))  # the 50 Hz ones, from k = 0
+        assert 500 <= got[fast] < 700, kind  # the last 50 Hz one: after 0.5 s, before 0.7 s
+        assert got[fast + 1:] == [1000, 2000], kind

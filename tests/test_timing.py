@@ -381,7 +381,9 @@ def test_autopilot_rearms_once_then_ends_on_a_second_disarm():
         loop.run()
     assert loop.interruptions.rearms == 1
     assert len(veh.arms) == 2 and veh.arms[1] == pytest.approx(2.0 + DISARM_SETTLE_S, abs=DT + EPS)
-    assert [c.params[0] for _, c in veh.link.sent_of(m.CommandLong)] == [1.0, 1.0]
+    sent = veh.link.sent_of(m.CommandLong)  # SET_MESSAGE_INTERVAL too (autopilot.runtime.streams)
+    arms = [c.params[0] for _, c in sent if c.command == m.MAV_CMD_COMPONENT_ARM_DISARM]
+    assert arms == [1.0, 1.0]
     second = min(t for t, armed in veh.beats if not armed and t > 3.0005)  # 4.0
     assert DISARM_SETTLE_S - EPS <= clock.now() - second <= DISARM_SETTLE_S + DT + EPS
 

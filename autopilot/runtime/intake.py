@@ -86,7 +86,7 @@ class Intake:
         self.last_us = -1  # stamp of the last state controlled on
         self.refused: Counter[str] = Counter()  # foreign, implausible/<field>, stale (+ skipped: the loop's)
         self._attitude: m.Attitude | None = None
-        self._odometry_seen = False
+        self.odometry_seen = False
         self.old_heard = -1.0  # wall time of the last state on the time base followed
         self.candidate: list[int] | None = None  # a possible new time base: [states, last stamp, ahead]
         self._now = self._period = 0.0  # of the poll being sorted
@@ -115,7 +115,7 @@ class Intake:
         msg = rx.msg
         kind = type(msg)
         if kind is m.Odometry:
-            self._odometry_seen = True
+            self.odometry_seen = True
             problem = sanity.odometry_problem(msg)
             if problem is None:
                 return State(rx.time_usec if rx.time_usec is not None else round(msg.time_s * 1e6), msg)
@@ -125,7 +125,7 @@ class Intake:
                 self._attitude = msg
         elif kind is m.LocalPositionNed:
             problem = sanity.local_position_problem(msg)
-            if problem is None and not self._odometry_seen and self._attitude is not None:
+            if problem is None and not self.odometry_seen and self._attitude is not None:
                 stamp_us = round(msg.time_s * 1e6)
                 if abs(stamp_us - round(self._attitude.time_s * 1e6)) <= self._period * 1e6 + PAIR_SLACK_US:
                     return State(stamp_us, None, self._attitude, msg)

@@ -38,6 +38,7 @@ from autopilot.runtime.intake import Intake, Poll, State
 from autopilot.runtime.loop_config import LoopConfig
 from autopilot.runtime.mission_client import ActiveItem
 from autopilot.runtime.session import Session
+from autopilot.runtime.streams import StreamTrim
 from autopilot.runtime.supervisor import Supervisor
 from autopilot.runtime.timebase import TimeBase
 from link import signals as sig
@@ -112,6 +113,7 @@ class ControlLoop:
         self.t = 0.0  # run time of the last state controlled on
         self.interruptions = Interruptions()
         self.authority = AuthorityWatch(actuation, actuation.rudders)  # mode and rudders still ours
+        self.streams = StreamTrim(cfg.ack_timeout, cfg.slow_unread)  # what is not read, slowed
         self.vehicle_counts: dict[str, int] = {}
         self.failure: str | None = None  # set: the run ends with ControlLostError at the loop's next turn
         # set: a law that ends the run itself (the manoeuvres, autopilot.controllers.trial)
@@ -230,6 +232,10 @@ class ControlLoop:
         elif isinstance(msg, m.CommandAck):
             self.session.acked(msg)
             self.authority.ack(msg, self.clock.now())
+            said = self.streams.acked(msg)
+            if said is not None:
+                log.info(said)
+                self.recorder.event(self.t, said)
         elif isinstance(msg, m.StatusText):
             level = "WARN" if msg.severity <= m.MAV_SEVERITY_WARNING else "INFO"
             text = printable(msg.text)  # the vehicle's bytes never reach a terminal as control codes
@@ -253,6 +259,7 @@ class ControlLoop:
         self.intake.candidate = None
         self._last_command = None
         self.core.resync(self.timebase.period / self.T)
+        self.streams.reset()  # its streams are its defaults again
         self.supervisor.disarmed_at = None  # a rebooted vehicle is disarmed: the restart explains it
         self.authority.released()  # and back in its boot mode: asked for again once re-armed
         self.interruptions.rearm_reason = "the restarted vehicle"
@@ -304,6 +311,16 @@ class ControlLoop:
             self.recorder.route_step(t, self.core.desired)
             if self.active_item is not None:
                 self.active_item.update(self.core.navigator.leg)
+        if self.streams.active:
+            self._slow_unread(state.stamp_us)
+
+    def _slow_unread(self, stamp_us: int) -> None:
+        """After a step's command: what the autopilot does not read, asked for at 1 Hz."""
+        assert self.vehicle is not None
+        self.streams.judge(stamp_us, self.intake.odometry_seen, self.authority.status_outputs)
+        request = self.streams.due(self.clock.now(), self.vehicle)
+        if request is not None:
+            self.link.send(request)
 
     def _send_all(self, messages: tuple[m.Message, ...]) -> None:
         for msg in messages:

@@ -23,6 +23,8 @@ class LoopConfig:
     min_rate: float = opt(5.0, "pre-flight: the slowest state telemetry the law is run on",
                           "Hz of vehicle time")
     preflight_timeout: float = opt(3.0, "pre-flight: wait for the vehicle's first state", "wall s")
+    slow_unread: bool = opt(True, "ask the vehicle for the messages this autopilot does not read at 1 Hz "
+                                   "on its link (SET_MESSAGE_INTERVAL; autopilot.runtime.streams)")
 
     def __post_init__(self) -> None:
         for name in ("duration", "wait_timeout", "telemetry_timeout", "ack_timeout", "min_rate",
