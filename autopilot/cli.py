@@ -108,7 +108,8 @@ def finish(settings: Settings, run_dir: Path, loop: ControlLoop, wall: float) ->
     authority = loop.core.authority
     summary.update(controller=repr(loop.core.controller), wall_s=wall,
                    steps_per_s=summary["steps"] / wall if wall > 0 else 0.0,
-                   link=link_summary(loop, wall), streams=loop.streams.results,
+                   link=link_summary(loop, wall),
+                   streams={"slowed": loop.streams.results, "restored": loop.streams.restored},
                    recording_counts=loop.recorder.tel.counts(),
                    time=loop.time_bases(),
                    final_terms=loop.core.controller.terms(), safety=loop.safety(),

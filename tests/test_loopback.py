@@ -64,9 +64,14 @@ def test_tlog_holds_expected_messages(hil_run):
     # What the autopilot does not read, slowed to 1 Hz once 0.5 s of vehicle time showed what
     # comes (autopilot.runtime.streams): every 20 steps up to then, then at k = 1000 and 2000.
     summary = json.loads((run_dir / "summary.json").read_text())
-    assert summary["streams"] == dict.fromkeys(
-        ("GLOBAL_POSITION_INT", "SERVO_OUTPUT_RAW", "ATTITUDE", "LOCAL_POSITION_NED"), "accepted")
-    stamps = {kind: [] for kind in summary["streams"]}
+    slowed = ("GLOBAL_POSITION_INT", "SERVO_OUTPUT_RAW", "ATTITUDE", "LOCAL_POSITION_NED")
+    # and each given back its default at the end, once disarmed
+    assert summary["streams"] == {"slowed": dict.fromkeys(slowed, "accepted"),
+                                  "restored": dict.fromkeys(slowed, "accepted")}
+    intervals = [(m.param1, m.param2) for m in tlog_messages(run_dir / "vehicle.tlog")
+                 if m.get_type() == "COMMAND_LONG" and m.command == 511]
+    assert intervals == [(i, 1e6) for i in (33, 36, 30, 32)] + [(i, 0) for i in (30, 32, 33, 36)]
+    stamps = {kind: [] for kind in slowed}
     for msg in tlog_messages(run_dir / "vehicle.tlog"):
         if msg.get_type() in stamps and msg.get_srcComponent() == 1:
             ms = msg.time_usec // 1000 if hasattr(msg, "time_usec") else msg.time_boot_ms  # SERVO_...: us

@@ -91,16 +91,17 @@ def test_ardupilot_telemetry_keeps_its_state_and_slows_the_rest(tmp_path):
                "--duration", "4", "--run-dir", str(tmp_path))
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["streams"] == {"GLOBAL_POSITION_INT": "accepted", "SERVO_OUTPUT_RAW": "accepted"}
+    both = {"GLOBAL_POSITION_INT": "accepted", "SERVO_OUTPUT_RAW": "accepted"}
+    assert summary["streams"] == {"slowed": both, "restored": both}
     for kind in ("ATTITUDE", "LOCAL_POSITION_NED"):
         assert set(gaps_ms(tmp_path, kind)) == {20}, kind
-    assert gaps_ms(tmp_path, "GLOBAL_POSITION_INT")[-1] == 1000
+    assert 1000 in gaps_ms(tmp_path, "GLOBAL_POSITION_INT")  # slowed (then back to 50 Hz once disarmed)
 
 
 @pytest.mark.slow
 def test_off_leaves_the_vehicle_rates(tmp_path):
     proc = run("autopilot.launch.hil", "--no-slow-unread", "--duration", "2", "--run-dir", str(tmp_path))
     assert proc.returncode == 0, proc.stderr
-    assert json.loads((tmp_path / "summary.json").read_text())["streams"] == {}
+    assert json.loads((tmp_path / "summary.json").read_text())["streams"] == {"slowed": {}, "restored": {}}
     for kind in ("ATTITUDE", "GLOBAL_POSITION_INT"):
         assert set(gaps_ms(tmp_path, kind)) == {20}, kind  # the vehicle's 50 Hz throughout

@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any
 from autopilot.control.core import AutopilotCore, to_model
 from autopilot.controllers.base import RudderLimits
 from autopilot.recording.recorder import Recorder
-from autopilot.runtime import mission_client, preflight
+from autopilot.runtime import mission_client, preflight, streams
 from autopilot.runtime.actuation import Actuation
 from autopilot.runtime.authority_watch import AuthorityWatch
 from autopilot.runtime.intake import Intake, Poll, State
@@ -419,8 +419,21 @@ class ControlLoop:
             self.session.send_heartbeat(now)
         self.recorder.end(self.clock.now(), self.t, self._link_figures)
         self._check_controller()
+        self._restore_streams()
         self.set_armed(False)
         self.recorder.event(self.t, "disarmed")
+
+    def _restore_streams(self) -> None:
+        """The rates slowed (autopilot.runtime.streams) back to the vehicle's defaults, before
+        the disarm: a lockstep vehicle ends its run at the disarm. One unanswered: no more."""
+        assert self.vehicle is not None
+        for name, request in self.streams.restores(self.vehicle):
+            result = self.session.command(request)
+            said = "no answer" if result is None else streams.RESULTS.get(result, f"result {result}")
+            self.streams.restored[name] = said
+            log.info("gave %s back its default rate: %s", name, said)
+            if result is None:
+                break
 
     def _download_mission(self, attach: Attach) -> None:
         """The vehicle's mission, flown from here on; ArduPilot's item 0 is its home."""

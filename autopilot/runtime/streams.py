@@ -20,7 +20,10 @@ The requests go out one at a time from the control loop, after a step's command,
 blocking it: COMMAND_ACK names the command, not the message, so a second request waits for
 the first's answer (retried every RETRY_S). A refusal (DENIED, UNSUPPORTED) leaves that rate
 as it was; a vehicle silent for the ack timeout is not asked for the rest. A restarted vehicle
-has its defaults back: asked again (`reset`).
+has its defaults back: asked again (`reset`). At the run's end, before the disarm, each rate
+changed is given back to the vehicle's default (interval 0, `restores`): PX4 and ArduPilot keep
+a rate set this way until they reboot, and the next program on this link may read what this
+one did not. A run that ends on a lost vehicle or a lost control does not.
 """
 
 from __future__ import annotations
@@ -58,6 +61,7 @@ class StreamTrim:
     enabled: bool = True
     active: bool = False  # requests to judge or to send (the loop looks at this a step)
     results: dict[str, str] = field(default_factory=dict)  # message name -> the vehicle's answer
+    restored: dict[str, str] = field(default_factory=dict)  # the same, to its default rate at the end
     _todo: list[int] | None = None  # None: not judged yet
     _first_us: int | None = None
     _sent_at: float | None = None  # wall s the current request was first sent
@@ -100,6 +104,11 @@ class StreamTrim:
         self._sent_at, self._next_send = None, 0.0
         self.active = bool(self._todo)
         return f"asked the vehicle for {NAMES[msg_id]} at {UNREAD_HZ:g} Hz (not read here): {result}"
+
+    def restores(self, target: tuple[int, int]) -> list[tuple[str, m.CommandLong]]:
+        """The requests that give each rate changed back to the vehicle's default."""
+        return [(name, m.CommandLong(m.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, 0, 0, 0, 0, 0, 0), *target))
+                for msg_id, name in NAMES.items() if self.results.get(name) == "accepted"]
 
     def reset(self) -> None:
         """The vehicle restarted: its streams are its defaults again."""
