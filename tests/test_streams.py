@@ -46,6 +46,7 @@ def test_requests_go_one_at_a_time_each_after_the_last_answer():
         asked.append(int(cmd.params[0]))
         result = m.MAV_RESULT_DENIED if cmd.params[0] == 36 else m.MAV_RESULT_ACCEPTED
         assert trim.acked(ack(m.MAV_RESULT_ACCEPTED, m.MAV_CMD_COMPONENT_ARM_DISARM)) is None  # not ours
+        assert trim.acked(ack(m.MAV_RESULT_IN_PROGRESS)) is None  # not the answer yet
         said = trim.acked(ack(result))
         assert said is not None and st.NAMES[asked[-1]] in said
         t += 0.02

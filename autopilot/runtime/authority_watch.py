@@ -54,7 +54,6 @@ PX4_SUB_MODE_SHIFT = 24
 PWM_TRIM_US, PWM_SPAN_US = 1500.0, 400.0  # SERVO_OUTPUT_RAW's convention here (docs/actuators.md)
 RESULT_NAMES = {m.MAV_RESULT_TEMPORARILY_REJECTED: "TEMPORARILY_REJECTED", m.MAV_RESULT_DENIED: "DENIED",
                 m.MAV_RESULT_UNSUPPORTED: "UNSUPPORTED", m.MAV_RESULT_FAILED: "FAILED"}
-MAV_RESULT_IN_PROGRESS = 5
 RUDDER_COMMANDS = {Profile.DO_SET_ACTUATOR: m.MAV_CMD_DO_SET_ACTUATOR,
                    Profile.DO_SET_SERVO: m.MAV_CMD_DO_SET_SERVO}
 
@@ -219,7 +218,7 @@ class AuthorityWatch:
 
     def ack(self, ack: m.CommandAck, now: float) -> None:
         if not self.watching or ack.command != RUDDER_COMMANDS.get(self.profile) or \
-                ack.result == MAV_RESULT_IN_PROGRESS:
+                ack.result == m.MAV_RESULT_IN_PROGRESS:
             return
         refused = ack.result != m.MAV_RESULT_ACCEPTED
         if refused:

@@ -96,7 +96,8 @@ class StreamTrim:
 
     def acked(self, ack: m.CommandAck) -> str | None:
         """A COMMAND_ACK: the current request's answer, said as a line (None: not ours)."""
-        if ack.command != m.MAV_CMD_SET_MESSAGE_INTERVAL or not self._todo or self._sent_at is None:
+        if ack.command != m.MAV_CMD_SET_MESSAGE_INTERVAL or not self._todo or self._sent_at is None \
+                or ack.result == m.MAV_RESULT_IN_PROGRESS:  # its final ACK is the answer
             return None
         msg_id = self._todo.pop(0)
         result = RESULTS.get(ack.result, f"result {ack.result}")
