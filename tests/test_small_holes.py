@@ -258,3 +258,30 @@ def test_clean_close_leaves_no_segments(tmp_path):
         tel.settle()  # segments rotate on a thread of their own
         assert len(list((tmp_path / "r.segments").glob("*.rrd"))) >= 5
     assert sorted(x.name for x in tmp_path.iterdir()) == ["r.rrd"]
+
+
+@pytest.mark.parametrize("when", ["at the start", "at a rotation"])
+def test_segments_that_cannot_be_written_stop_and_the_main_file_goes_on(tmp_path, caplog, when):
+    """A crash copy that cannot be written (here: a file where its directory goes) is said once
+    and stops; the main recording keeps every sample and closes complete."""
+    from autopilot.recording.rerun_stream import Telemetry
+
+    blocker = tmp_path / "r.segments"
+    if when == "at the start":
+        blocker.write_text("not a directory")
+    clock = SimClock()
+    with Telemetry(tmp_path / "r.rrd", clock=clock, segment_s=0.5, batch_size=20) as tel:
+        for k in range(300):
+            clock.advance(0.01)
+            tel.scalars(0.01 * k, {"e_y": float(k)})
+            if k == 20 and when == "at a rotation":
+                tel.settle()
+                blocker.rename(tmp_path / "moved")  # the open segment's file moves with it
+                blocker.write_text("not a directory")
+            if k % 25 == 0:
+                tel.settle()
+    stopped = [r for r in caplog.records if "crash segments stopped" in r.getMessage()]
+    assert len(stopped) == 1 and "r.segments" in stopped[0].getMessage()
+    _, v = rrd_series(tmp_path / "r.rrd", "e_y")
+    np.testing.assert_array_equal(v, np.arange(300, dtype=float))
+    assert blocker.read_text() == "not a directory"  # left as it was

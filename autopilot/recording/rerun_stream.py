@@ -559,42 +559,53 @@ class Telemetry:
         assert self.rrd_path is not None and self._segment_s is not None
         directory = self.rrd_path.with_name(self.rrd_path.stem + ".segments")
         path = directory / f"{len(self._seg_files):04d}-{self._recording_id[:8]}.rrd"
-        first = not self._seg_files
         self._seg_files.append(path)
         self._next_segment = self._clock.now() + self._segment_s
-        before = [t for t in self._finishing if t.is_alive()]  # rotations take effect in order
-        args = (path, first, dict(self._statics), before)
-        if first:  # at the start, before any loop: the first segment is there when it returns
-            self._open_segment(*args)
+        if self._seg is None:  # at the start, before any loop: the first segment is there when it returns
+            self._start_segments(path)
             return
-        thread = threading.Thread(target=self._open_segment, args=args, name="rrd-segment", daemon=True)
+        before = [t for t in self._finishing if t.is_alive()]  # rotations take effect in order
+        thread = threading.Thread(target=self._open_segment, args=(path, dict(self._statics), before),
+                                  name="rrd-segment", daemon=True)
         thread.start()
         self._finishing = [*before, thread]
 
-    def _open_segment(self, path: Path, first: bool, statics: dict[str, object],
-                      before: list[threading.Thread]) -> None:
+    def _start_segments(self, path: Path) -> None:
+        """The segments' stream, on its first file, with the layout (sent in the first segment
+        only: it costs 5 ms, measured; later segments open with rerun's default layout, their
+        styles, the statics, still sent)."""
+        seg = rr.RecordingStream(self._app, recording_id=self._recording_id)
+        if self._sink_segment(seg, path):
+            seg.send_blueprint(self._first_blueprint())
+            self._describe_segment(seg, self._statics)
+            self._seg = seg
+
+    def _open_segment(self, path: Path, statics: dict[str, object], before: list[threading.Thread]) -> None:
         for thread in before:
             thread.join(CLOSE_TIMEOUT_S)
+        seg = self._seg
+        if seg is not None and self._sink_segment(seg, path):  # None: closed meanwhile (close() joins first)
+            self._describe_segment(seg, statics)
+
+    def _sink_segment(self, seg: rr.RecordingStream, path: Path) -> bool:
+        """`seg` into the file `path` (the file it wrote finished); False: the segments stop."""
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            seg = rr.RecordingStream(self._app, recording_id=self._recording_id) if first else self._seg
-            if seg is None:  # closed meanwhile (close() waits for this thread; a guard all the same)
-                return
             seg.set_sinks(rr.FileSink(path))
         except (OSError, RuntimeError) as err:  # the main file goes on; only the crash copy stops
             logger.warning("rerun crash segments stopped: cannot write %s: %s", path, err)
             self._segment_s, self._next_segment = None, math.inf
             self._timed = self._live
-            return
+            self._seg_files.remove(path)  # never written: not ours to delete at close
+            return False
+        return True
+
+    def _describe_segment(self, seg: rr.RecordingStream, statics: dict[str, object]) -> None:
+        """What each file carries beside its samples: the recording's name and the statics."""
         if self._name is not None:
             seg.send_recording_name(self._name)
-        if first:
-            # The layout in the first segment only (sending it costs 5 ms, measured); later
-            # segments open with rerun's default layout, their styles (statics) still sent.
-            seg.send_blueprint(self._first_blueprint())
         for entity, archetype in statics.items():
             seg.log(entity, archetype, static=True)  # type: ignore[arg-type]
-        self._seg = seg
 
     def settle(self) -> None:
         """Wait for the segment rotations under way (close() does; so may a test)."""
@@ -610,7 +621,8 @@ class Telemetry:
             seg.flush(timeout_sec=CLOSE_TIMEOUT_S)
             seg.disconnect()
         for path in self._seg_files:
-            path.unlink(missing_ok=True)
+            with contextlib.suppress(OSError):  # moved or replaced meanwhile: the main file is what counts
+                path.unlink(missing_ok=True)
         if self._seg_files:
             with contextlib.suppress(OSError):  # not ours alone (another run's segments), or gone
                 self._seg_files[0].parent.rmdir()
