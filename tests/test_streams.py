@@ -106,3 +106,28 @@ def test_off_leaves_the_vehicle_rates(tmp_path):
     assert json.loads((tmp_path / "summary.json").read_text())["streams"] == {"slowed": {}, "restored": {}}
     for kind in ("ATTITUDE", "GLOBAL_POSITION_INT"):
         assert set(gaps_ms(tmp_path, kind)) == {20}, kind  # the vehicle's 50 Hz throughout
+
+
+def test_an_answer_addressed_to_another_is_not_taken_for_ours():
+    """On a routed link (MAVProxy forwards every ACK to every client) the vehicle's answer to a
+    ground station's request is not this autopilot's: only one addressed here (or to 0) is."""
+    from autopilot.runtime.loop_config import LoopConfig
+    from link.program.clock import SimClock
+    from tests.test_timing import ScriptedVehicle, control_loop
+
+    class Routed(ScriptedVehicle):
+        def on_send(self, msg, now):
+            super().on_send(msg, now)
+            if type(msg) is m.CommandLong and msg.command == m.MAV_CMD_SET_MESSAGE_INTERVAL:
+                self.link.deliver(m.CommandAck(msg.command, m.MAV_RESULT_DENIED, 255, 190), now)  # a GCS's
+                self.link.deliver(m.CommandAck(msg.command, m.MAV_RESULT_ACCEPTED, 1, 191), now + 1e-4)
+
+    clock = SimClock()
+    veh = Routed(clock)
+    veh.stream(0.001, 2.5, 0.001)
+    loop = control_loop(clock, veh.link, duration=2.0)
+    assert LoopConfig().slow_unread
+    loop.run()
+    assert loop.streams.results == {"GLOBAL_POSITION_INT": "accepted", "ATTITUDE": "accepted",
+                                    "LOCAL_POSITION_NED": "accepted"}  # no ACTUATOR_OUTPUT_STATUS came
+    assert loop.refused["ack_not_ours"] == 6  # three requests and three restores, each answered twice

@@ -230,6 +230,9 @@ class ControlLoop:
         elif isinstance(msg, m.ServoOutputRaw):
             self.authority.outputs(msg, self.clock.now())
         elif isinstance(msg, m.CommandAck):
+            if not self._addressed_here(msg):
+                self.refused["ack_not_ours"] += 1  # another's answer, forwarded: not ours to take
+                return
             self.session.acked(msg)
             self.authority.ack(msg, self.clock.now())
             said = self.streams.acked(msg)
@@ -246,6 +249,11 @@ class ControlLoop:
             self.authority.heartbeat(msg, self.clock.now())
         elif isinstance(msg, m.SysStatus):
             self._on_sys_status(msg)
+
+    def _addressed_here(self, ack: m.CommandAck) -> bool:
+        """An ACK to this autopilot, or to anyone (0: a vehicle whose ACKs name no target)."""
+        codec = self.link.codec
+        return ack.target_system in (0, codec.system) and ack.target_component in (0, codec.component)
 
     def _on_restart(self, poll: Poll) -> None:
         assert poll.newest is not None and poll.restart_from_us is not None
