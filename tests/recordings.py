@@ -45,8 +45,9 @@ def tlog_without(src: Path, dst: Path, names: set[str]) -> int:
     """Copy a tlog leaving out the messages named (their records whole); returns those left out."""
     ids = {getattr(mavlink2, f"MAVLINK_MSG_ID_{n}") for n in names}
     data, out, dropped, k = src.read_bytes(), bytearray(), 0, 0
+    view = memoryview(data)  # a slice of bytes copies the rest of the file: a record each, quadratic
     while k + 8 < len(data):  # a record: 8-byte stamp, then one frame (v2 0xFD or v1 0xFE)
-        frame = data[k + 8:]
+        frame = view[k + 8:k + 8 + 10]  # the header, as far as the message id
         v2 = frame[0] == 0xFD
         size = (12 + frame[1] + (13 if frame[2] & 1 else 0)) if v2 else 8 + frame[1]
         msg_id = int.from_bytes(frame[7:10], "little") if v2 else frame[5]
