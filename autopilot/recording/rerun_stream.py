@@ -534,7 +534,7 @@ class Telemetry:
             self._rec.send_columns(entity, indexes=indexes, columns=columns)  # type: ignore[arg-type]
             return
         # Converted once for both streams: send_columns converts on every call (77 us a signal
-        # of 100 samples, measured), a chunk made once is sent in 5 us.
+        # of 100 samples, measured), a chunk made once is sent in 5-40 us.
         chunk = Chunk.from_columns(entity, indexes, columns)  # type: ignore[arg-type]
         rr.send_chunks(chunk, recording=self._rec)
         rr.send_chunks(chunk, recording=self._seg)

@@ -39,8 +39,8 @@ ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, SERVO_OUTPUT_RAW = 30, 32, 33
 NAMES = {ATTITUDE: "ATTITUDE", LOCAL_POSITION_NED: "LOCAL_POSITION_NED",
          GLOBAL_POSITION_INT: "GLOBAL_POSITION_INT", SERVO_OUTPUT_RAW: "SERVO_OUTPUT_RAW"}
 RESULTS = {m.MAV_RESULT_ACCEPTED: "accepted", m.MAV_RESULT_TEMPORARILY_REJECTED: "temporarily rejected",
-           m.MAV_RESULT_DENIED: "denied",
-           m.MAV_RESULT_UNSUPPORTED: "unsupported", m.MAV_RESULT_FAILED: "failed"}
+           m.MAV_RESULT_DENIED: "denied", m.MAV_RESULT_UNSUPPORTED: "unsupported",
+           m.MAV_RESULT_FAILED: "failed"}
 
 
 def unread(odometry: bool, status_outputs: bool) -> list[int]:
