@@ -435,13 +435,19 @@ class ControlLoop:
         """The rates slowed (autopilot.runtime.streams) back to the vehicle's defaults, before
         the disarm: a lockstep vehicle ends its run at the disarm. One unanswered: no more."""
         assert self.vehicle is not None
-        for name, request in self.streams.restores(self.vehicle):
+        restores = self.streams.restores(self.vehicle)
+        for name, request in restores:
             result = self.session.command(request)
             said = "no answer" if result is None else streams.RESULTS.get(result, f"result {result}")
             self.streams.restored[name] = said
             log.info("gave %s back its default rate: %s", name, said)
             if result is None:
                 break
+        newest = self._deferred[0].newest if restores and self._deferred is not None else None
+        if newest is not None:
+            # A real-time vehicle's states meanwhile: the disarm is at the newest one's run time,
+            # as at the end of the loop, and as a replay of the tlogs reads it (autopilot.replay).
+            self.t = max(self.t, self.timebase.run_time(newest.stamp_us) / self.T)
 
     def _download_mission(self, attach: Attach) -> None:
         """The vehicle's mission, flown from here on; ArduPilot's item 0 is its home."""
