@@ -130,12 +130,19 @@ def _vehicle_states_answered_in_time(tlog, profile: str) -> set[int]:
     odometry = any(msg.get_type() == "ODOMETRY" for msg in msgs)
     kind = {"target": "SET_ACTUATOR_CONTROL_TARGET", "rc-override": "RC_CHANNELS_OVERRIDE"}.get(profile)
     command = {"do-set-actuator": 187, "do-set-servo": 183}.get(profile)
-    in_time, last = set(), None
+    # Control starts at the vehicle's ACCEPTED for the mode, where the profile needs one (else
+    # for the arm): the neutral commands sent before it answer no state (autopilot.replay).
+    acks = [msg for msg in msgs if msg.get_type() == "COMMAND_ACK" and msg.get_srcComponent() == 1
+            and msg.result == 0]
+    engage = 176 if any(a.command == 176 for a in acks) else 400
+    in_time, last, started = set(), None, False
     for msg in msgs:
         t = msg.get_type()
-        if msg.get_srcComponent() == 1 and (t == "ODOMETRY" if odometry else t == "LOCAL_POSITION_NED"):
+        if msg.get_srcComponent() == 1 and t == "COMMAND_ACK" and msg.command == engage and msg.result == 0:
+            started = True
+        elif msg.get_srcComponent() == 1 and (t == "ODOMETRY" if odometry else t == "LOCAL_POSITION_NED"):
             last = msg.time_usec if odometry else msg.time_boot_ms * 1000
-        elif msg.get_srcComponent() != 1 and last is not None and \
+        elif started and msg.get_srcComponent() != 1 and last is not None and \
                 (t == kind or (t == "COMMAND_LONG" and msg.command == command)):
             in_time.add(last)
     return in_time
