@@ -64,6 +64,15 @@ def test_an_unanswered_request_is_retried_then_the_rest_given_up():
     assert not trim.active and trim.results == {"GLOBAL_POSITION_INT": "no answer"}
 
 
+def test_a_vehicle_without_the_command_is_asked_once():
+    trim = st.StreamTrim(ack_timeout=3.0)
+    settled(trim)
+    assert trim.due(0.0, VEHICLE) is not None
+    assert trim.acked(ack(m.MAV_RESULT_UNSUPPORTED)) is not None
+    assert not trim.active and trim.due(1.0, VEHICLE) is None
+    assert trim.results == {"GLOBAL_POSITION_INT": "unsupported"} and trim.restores(VEHICLE) == []
+
+
 def test_a_restarted_vehicle_is_asked_again_and_off_asks_nothing():
     trim = st.StreamTrim(ack_timeout=3.0)
     settled(trim, odometry=False, outputs=False)

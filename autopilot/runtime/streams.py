@@ -18,8 +18,9 @@ Slowed to UNREAD_HZ, not stopped, so that this side's tlog still has each one.
 
 The requests go out one at a time from the control loop, after a step's command, never
 blocking it: COMMAND_ACK names the command, not the message, so a second request waits for
-the first's answer (retried every RETRY_S). A refusal (DENIED, UNSUPPORTED) leaves that rate
-as it was; a vehicle silent for the ack timeout is not asked for the rest. A restarted vehicle
+the first's answer (retried every RETRY_S). A refusal leaves that rate as it was (DENIED: that
+one; UNSUPPORTED, the command not done at all: the rest are not asked), and a vehicle silent
+for the ack timeout is not asked for the rest. A restarted vehicle
 has its defaults back: asked again (`reset`). At the run's end, before the disarm, each rate
 changed is given back to the vehicle's default (interval 0, `restores`): PX4 and ArduPilot keep
 a rate set this way until they reboot, and the next program on this link may read what this
@@ -103,6 +104,8 @@ class StreamTrim:
         result = RESULTS.get(ack.result, f"result {ack.result}")
         self.results[NAMES[msg_id]] = result
         self._sent_at, self._next_send = None, 0.0
+        if ack.result == m.MAV_RESULT_UNSUPPORTED:
+            self._todo = []  # the vehicle does not do the command: the rest would be refused alike
         self.active = bool(self._todo)
         return f"asked the vehicle for {NAMES[msg_id]} at {UNREAD_HZ:g} Hz (not read here): {result}"
 
