@@ -54,6 +54,12 @@ def test_requests_go_one_at_a_time_each_after_the_last_answer():
     assert trim.results == {"GLOBAL_POSITION_INT": "accepted", "SERVO_OUTPUT_RAW": "denied",
                             "ATTITUDE": "accepted", "LOCAL_POSITION_NED": "accepted"}
     assert trim.acked(ack()) is None  # a late duplicate changes nothing
+    # at the end: the accepted ones given back their defaults, the answers taken in order
+    back = trim.restore(VEHICLE)
+    assert [(c.params[0], c.params[1]) for c in back] == [(30, 0), (32, 0), (33, 0)]
+    assert trim.acked(ack()) is None and trim.acked(ack(m.MAV_RESULT_DENIED)) is None
+    assert trim.restored == {"ATTITUDE": "accepted", "LOCAL_POSITION_NED": "denied",
+                             "GLOBAL_POSITION_INT": "no answer"}  # its answer lost
 
 
 def test_an_unanswered_request_is_retried_then_the_rest_given_up():
@@ -70,7 +76,7 @@ def test_a_vehicle_without_the_command_is_asked_once():
     assert trim.due(0.0, VEHICLE) is not None
     assert trim.acked(ack(m.MAV_RESULT_UNSUPPORTED)) is not None
     assert not trim.active and trim.due(1.0, VEHICLE) is None
-    assert trim.results == {"GLOBAL_POSITION_INT": "unsupported"} and trim.restores(VEHICLE) == []
+    assert trim.results == {"GLOBAL_POSITION_INT": "unsupported"} and trim.restore(VEHICLE) == []
 
 
 def test_a_restarted_vehicle_is_asked_again_and_off_asks_nothing():

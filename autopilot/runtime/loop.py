@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any
 from autopilot.control.core import AutopilotCore, to_model
 from autopilot.controllers.base import RudderLimits
 from autopilot.recording.recorder import Recorder
-from autopilot.runtime import mission_client, preflight, streams
+from autopilot.runtime import mission_client, preflight
 from autopilot.runtime.actuation import Actuation
 from autopilot.runtime.authority_watch import AuthorityWatch
 from autopilot.runtime.intake import Intake, Poll, State
@@ -432,22 +432,13 @@ class ControlLoop:
         self.recorder.event(self.t, "disarmed")
 
     def _restore_streams(self) -> None:
-        """The rates slowed (autopilot.runtime.streams) back to the vehicle's defaults, before
-        the disarm: a lockstep vehicle ends its run at the disarm. One unanswered: no more."""
+        """The rates slowed (autopilot.runtime.streams) back to the vehicle's defaults, sent
+        just before the disarm, whose wait hears their answers: waiting for each would leave an
+        armed vehicle without commands past its failsafe timeout wherever one is lost, and a
+        lockstep vehicle ends its run at the disarm."""
         assert self.vehicle is not None
-        restores = self.streams.restores(self.vehicle)
-        for name, request in restores:
-            result = self.session.command(request)
-            said = "no answer" if result is None else streams.RESULTS.get(result, f"result {result}")
-            self.streams.restored[name] = said
-            log.info("gave %s back its default rate: %s", name, said)
-            if result is None:
-                break
-        newest = self._deferred[0].newest if restores and self._deferred is not None else None
-        if newest is not None:
-            # A real-time vehicle's states meanwhile: the disarm is at the newest one's run time,
-            # as at the end of the loop, and as a replay of the tlogs reads it (autopilot.replay).
-            self.t = max(self.t, self.timebase.run_time(newest.stamp_us) / self.T)
+        for request in self.streams.restore(self.vehicle):
+            self.link.send(request)
 
     def _download_mission(self, attach: Attach) -> None:
         """The vehicle's mission, flown from here on; ArduPilot's item 0 is its home."""

@@ -21,10 +21,12 @@ blocking it: COMMAND_ACK names the command, not the message, so a second request
 the first's answer (retried every RETRY_S). A refusal leaves that rate as it was (DENIED: that
 one; UNSUPPORTED, the command not done at all: the rest are not asked), and a vehicle silent
 for the ack timeout is not asked for the rest. A restarted vehicle
-has its defaults back: asked again (`reset`). At the run's end, before the disarm, each rate
-changed is given back to the vehicle's default (interval 0, `restores`): PX4 and ArduPilot keep
-a rate set this way until they reboot, and the next program on this link may read what this
-one did not. A run that ends on a lost vehicle or a lost control does not.
+has its defaults back: asked again (`reset`). At the run's end each rate changed is given back
+to the vehicle's default (interval 0, `restore`), sent just before the disarm without waiting
+(the disarm's own wait hears the answers): PX4 and ArduPilot keep a rate set this way until
+they reboot, and the next program on this link may read what this one did not. Best effort: a
+restore lost on the wire is not sent again; a run that ends on a lost vehicle or a lost
+control does not try.
 """
 
 from __future__ import annotations
@@ -67,6 +69,7 @@ class StreamTrim:
     _first_us: int | None = None
     _sent_at: float | None = None  # wall s the current request was first sent
     _next_send: float = 0.0
+    _restoring: list[str] = field(default_factory=list)  # restores sent, their answers awaited in order
 
     def __post_init__(self) -> None:
         self.active = self.enabled
@@ -97,8 +100,12 @@ class StreamTrim:
 
     def acked(self, ack: m.CommandAck) -> str | None:
         """A COMMAND_ACK: the current request's answer, said as a line (None: not ours)."""
-        if ack.command != m.MAV_CMD_SET_MESSAGE_INTERVAL or not self._todo or self._sent_at is None \
-                or ack.result == m.MAV_RESULT_IN_PROGRESS:  # its final ACK is the answer
+        if ack.command != m.MAV_CMD_SET_MESSAGE_INTERVAL or ack.result == m.MAV_RESULT_IN_PROGRESS:
+            return None  # IN_PROGRESS: its final ACK is the answer
+        if self._restoring:
+            self.restored[self._restoring.pop(0)] = RESULTS.get(ack.result, f"result {ack.result}")
+            return None
+        if not self._todo or self._sent_at is None:
             return None
         msg_id = self._todo.pop(0)
         result = RESULTS.get(ack.result, f"result {ack.result}")
@@ -109,12 +116,18 @@ class StreamTrim:
         self.active = bool(self._todo)
         return f"asked the vehicle for {NAMES[msg_id]} at {UNREAD_HZ:g} Hz (not read here): {result}"
 
-    def restores(self, target: tuple[int, int]) -> list[tuple[str, m.CommandLong]]:
-        """The requests that give each rate changed back to the vehicle's default."""
-        return [(name, m.CommandLong(m.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, 0, 0, 0, 0, 0, 0), *target))
-                for msg_id, name in NAMES.items() if self.results.get(name) == "accepted"]
+    def restore(self, target: tuple[int, int]) -> list[m.CommandLong]:
+        """The requests that give each rate changed back to the vehicle's default; their
+        answers, in the order sent, are taken by `acked` from then on."""
+        names = [name for name in NAMES.values() if self.results.get(name) == "accepted"]
+        self._restoring = names
+        self.restored = dict.fromkeys(names, "no answer")
+        ids = {name: msg_id for msg_id, name in NAMES.items()}
+        return [m.CommandLong(m.MAV_CMD_SET_MESSAGE_INTERVAL, (ids[name], 0, 0, 0, 0, 0, 0), *target)
+                for name in names]
 
     def reset(self) -> None:
         """The vehicle restarted: its streams are its defaults again."""
         self._todo, self._first_us, self._sent_at, self._next_send = None, None, None, 0.0
+        self._restoring = []
         self.active = self.enabled
