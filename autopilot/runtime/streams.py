@@ -33,12 +33,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from pymavlink.dialects.v20 import common as mavlink2
+
 from link.wire import messages as m
 
 UNREAD_HZ = 1.0  # Hz: what the autopilot does not read, still in its tlog
 SETTLE_US = 500_000  # us of vehicle time under control before what comes is judged
 RETRY_S = 0.5  # wall s between sends of an unanswered request
-ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, SERVO_OUTPUT_RAW = 30, 32, 33, 36  # common.xml ids
+# the ids SET_MESSAGE_INTERVAL names them by: pymavlink's, not a hand-typed copy
+ATTITUDE = mavlink2.MAVLINK_MSG_ID_ATTITUDE
+LOCAL_POSITION_NED = mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+GLOBAL_POSITION_INT = mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+SERVO_OUTPUT_RAW = mavlink2.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW
 NAMES = {ATTITUDE: "ATTITUDE", LOCAL_POSITION_NED: "LOCAL_POSITION_NED",
          GLOBAL_POSITION_INT: "GLOBAL_POSITION_INT", SERVO_OUTPUT_RAW: "SERVO_OUTPUT_RAW"}
 RESULTS = {m.MAV_RESULT_ACCEPTED: "accepted", m.MAV_RESULT_TEMPORARILY_REJECTED: "temporarily rejected",
