@@ -276,7 +276,7 @@ class Replayer:
             level = "WARN" if msg.severity <= m.MAV_SEVERITY_WARNING else "INFO"
             self.tel.event(self.t, f"vehicle: {printable(msg.text)}", level)  # as the live loop tells them
         elif isinstance(msg, m.SysStatus) and (self.arming or self.steps):
-            # the live loop reads SYS_STATUS from its arming on (its connection took the earlier ones)
+            # the live loop reads SYS_STATUS from its ARM on (ControlLoop._on_sys_status)
             counts = dict(zip(VEHICLE_COUNTERS, (msg.errors_comm, *msg.errors_count), strict=True))
             if counts != self.counts:  # as the live loop's _on_sys_status
                 self.counts = counts

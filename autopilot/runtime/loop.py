@@ -115,6 +115,7 @@ class ControlLoop:
         self.authority = AuthorityWatch(actuation, actuation.rudders)  # mode and rudders still ours
         self.streams = StreamTrim(cfg.ack_timeout, cfg.slow_unread)  # what is not read, slowed
         self.vehicle_counts: dict[str, int] = {}
+        self._counting = False  # SYS_STATUS is read from the first ARM on (_on_sys_status)
         self.failure: str | None = None  # set: the run ends with ControlLostError at the loop's next turn
         # set: a law that ends the run itself (the manoeuvres, autopilot.controllers.trial)
         self._finite = core.controller if hasattr(core.controller, "finished") else None
@@ -167,6 +168,7 @@ class ControlLoop:
         if not arm:
             self.supervisor.released()
             self.authority.released()
+        self._counting = True
         accepted = self.session.arm(arm)
         if arm and accepted:
             self.supervisor.armed(self.clock.now())
@@ -281,6 +283,13 @@ class ControlLoop:
                                    sig.ALPHA_B: m.from_normalized(msg.outputs[m.RUDDER_BOW], fs)})
 
     def _on_sys_status(self, msg: m.SysStatus) -> None:
+        """The vehicle's refusal counters, recorded when they change, from the arm command on:
+        before, whether the first SYS_STATUS came in the receive that found the vehicle (which
+        reads only its HEARTBEAT) or in the next depends on the machine's load, and a replay of
+        the tlog could not tell (autopilot.replay reads them from the ARM on too). The counters
+        are totals: what changed before the ARM is in the first one read after it."""
+        if not self._counting:
+            return
         counts = dict(zip(VEHICLE_COUNTERS, (msg.errors_comm, *msg.errors_count), strict=True))
         if counts != self.vehicle_counts:
             self.vehicle_counts = counts
