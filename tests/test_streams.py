@@ -146,3 +146,20 @@ def test_an_answer_addressed_to_another_is_not_taken_for_ours():
     assert loop.streams.results == {"GLOBAL_POSITION_INT": "accepted", "ATTITUDE": "accepted",
                                     "LOCAL_POSITION_NED": "accepted"}  # no ACTUATOR_OUTPUT_STATUS came
     assert loop.refused["ack_not_ours"] == 6  # three requests and three restores, each answered twice
+
+
+@pytest.mark.slow
+def test_an_rc_override_pilot_slows_the_rates_of_the_link_it_steers_on(pair):
+    """Steering as the vehicle's ground station (ArduPilot takes overrides from its GCS id only),
+    the autopilot is not the vehicle's controller, yet the link's rates are its to set while the
+    vehicle it armed is armed, as real ArduPilot lets any GCS set its link's (the vehicle DENIED
+    them before)."""
+    p = pair(["--mode", "realtime", "--dt", "0.02", "--flavor", "ardupilot", "--rudders", "realistic"],
+             ["--dt", "0.02", "--actuator", "rc-override", "--system", "255", "--rudders", "realistic",
+              "--reference", "flyable"],
+             duration=3.0)
+    p.wait_ok(120)
+    streams = p.summary()["streams"]
+    assert streams["slowed"] and set(streams["slowed"].values()) == {"accepted"}, streams
+    assert streams["restored"] == streams["slowed"]
+    assert p.vehicle_summary()["refused"].get("interval_not_controller", 0) == 0

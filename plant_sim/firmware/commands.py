@@ -60,12 +60,19 @@ class Commands:
     def _station_command(self, cmd: m.CommandLong, rx: m.Received, now: float, via: Endpoint) -> int:
         """A ground station's request (the Station's). The controller's link streams what the
         controller steers by: its rates are the controller's to change, or the state it needs
-        could be stopped by anyone (ArduPilot's SYSID_ENFORCE, applied to the rates)."""
+        could be stopped by anyone (ArduPilot's SYSID_ENFORCE, applied to the rates); and the
+        steering ground station's, while the vehicle it armed is armed (an RC-override pilot on
+        that link, which real ArduPilot lets set its link's rates as any GCS may)."""
         if (cmd.command == m.MAV_CMD_SET_MESSAGE_INTERVAL and via is self.publisher.link
-                and not self.gate.from_controller(rx)):
+                and not self.gate.from_controller(rx) and not self._steering(rx)):
             self.gate.refuse("interval_not_controller", now, rx)
             return m.MAV_RESULT_DENIED
         return self.station.commands[cmd.command](cmd, via)
+
+    def _steering(self, rx: m.Received) -> bool:
+        """`rx` from the ground station that armed the vehicle, still armed (it steers it)."""
+        s = self.state
+        return s.armed and self.gate.from_gcs(rx) and (rx.system, rx.component) == s.armed_by
 
     def _may_arm(self, rx: m.Received, now: float) -> bool:
         """Arming and modes: the controller or the ground station (as real autopilots allow)."""
