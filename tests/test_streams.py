@@ -45,19 +45,19 @@ def test_requests_go_one_at_a_time_each_after_the_last_answer():
         assert trim.due(t + 0.01, VEHICLE) is None  # the answer is awaited (ACKs name no message)
         asked.append(int(cmd.params[0]))
         result = m.MAV_RESULT_DENIED if cmd.params[0] == 36 else m.MAV_RESULT_ACCEPTED
-        assert trim.acked(ack(m.MAV_RESULT_ACCEPTED, m.MAV_CMD_COMPONENT_ARM_DISARM)) is None  # not ours
-        assert trim.acked(ack(m.MAV_RESULT_IN_PROGRESS)) is None  # not the answer yet
-        said = trim.acked(ack(result))
+        assert trim.acked(ack(m.MAV_RESULT_ACCEPTED, m.MAV_CMD_COMPONENT_ARM_DISARM), t) is None  # not ours
+        assert trim.acked(ack(m.MAV_RESULT_IN_PROGRESS), t) is None  # not the answer yet
+        said = trim.acked(ack(result), t)
         assert said is not None and st.NAMES[asked[-1]] in said
         t += 0.02
     assert asked == [33, 36, 30, 32]
     assert trim.results == {"GLOBAL_POSITION_INT": "accepted", "SERVO_OUTPUT_RAW": "denied",
                             "ATTITUDE": "accepted", "LOCAL_POSITION_NED": "accepted"}
-    assert trim.acked(ack()) is None  # a late duplicate changes nothing
+    assert trim.acked(ack(), t) is None  # a late duplicate changes nothing
     # at the end: the accepted ones given back their defaults, the answers taken in order
     back = trim.restore(VEHICLE)
     assert [(c.params[0], c.params[1]) for c in back] == [(30, 0), (32, 0), (33, 0)]
-    assert trim.acked(ack()) is None and trim.acked(ack(m.MAV_RESULT_DENIED)) is None
+    assert trim.acked(ack(), 20.0) is None and trim.acked(ack(m.MAV_RESULT_DENIED), 20.0) is None
     assert trim.restored == {"ATTITUDE": "accepted", "LOCAL_POSITION_NED": "denied",
                              "GLOBAL_POSITION_INT": "no answer"}  # its answer lost
 
@@ -70,11 +70,27 @@ def test_an_unanswered_request_is_retried_then_the_rest_given_up():
     assert not trim.active and trim.results == {"GLOBAL_POSITION_INT": "no answer"}
 
 
+def test_the_second_answer_to_a_request_sent_twice_is_not_taken_for_the_next():
+    """COMMAND_ACK names no message: a request answered after its retry went out has a second
+    answer coming, which the next request, sent at once, would take for its own."""
+    trim = st.StreamTrim(ack_timeout=3.0)
+    settled(trim, odometry=False)
+    assert trim.due(0.0, VEHICLE).params[0] == 33 and trim.due(0.5, VEHICLE).params[0] == 33  # retried
+    assert trim.acked(ack(), 0.6) is not None  # the first send's answer, slow
+    assert trim.due(0.61, VEHICLE) is None  # the next waits for the retry's answer ...
+    assert trim.acked(ack(), 1.05) is None  # ... which is not taken for anything
+    cmd = trim.due(1.11, VEHICLE)
+    assert cmd is not None and cmd.params[0] == 36
+    assert trim.acked(ack(m.MAV_RESULT_DENIED), 1.12) is not None  # its own answer, sent once ...
+    assert trim.results == {"GLOBAL_POSITION_INT": "accepted", "SERVO_OUTPUT_RAW": "denied"}
+    assert not trim.active  # ... and nothing held after it
+
+
 def test_a_vehicle_without_the_command_is_asked_once():
     trim = st.StreamTrim(ack_timeout=3.0)
     settled(trim)
     assert trim.due(0.0, VEHICLE) is not None
-    assert trim.acked(ack(m.MAV_RESULT_UNSUPPORTED)) is not None
+    assert trim.acked(ack(m.MAV_RESULT_UNSUPPORTED), 0.1) is not None
     assert not trim.active and trim.due(1.0, VEHICLE) is None
     assert trim.results == {"GLOBAL_POSITION_INT": "unsupported"} and trim.restore(VEHICLE) == []
 
@@ -82,7 +98,7 @@ def test_a_vehicle_without_the_command_is_asked_once():
 def test_a_restarted_vehicle_is_asked_again_and_off_asks_nothing():
     trim = st.StreamTrim(ack_timeout=3.0)
     settled(trim, odometry=False, outputs=False)
-    assert trim.due(0.0, VEHICLE) is not None and trim.acked(ack()) is not None
+    assert trim.due(0.0, VEHICLE) is not None and trim.acked(ack(), 0.1) is not None
     assert not trim.active
     trim.reset()
     assert trim.active

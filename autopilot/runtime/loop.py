@@ -237,7 +237,7 @@ class ControlLoop:
                 return
             self.session.acked(msg)
             self.authority.ack(msg, self.clock.now())
-            said = self.streams.acked(msg)
+            said = self.streams.acked(msg, self.clock.now())
             if said is not None:
                 log.info(said)
                 self.recorder.event(self.t, said)

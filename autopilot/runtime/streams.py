@@ -18,7 +18,9 @@ Slowed to UNREAD_HZ, not stopped, so that this side's tlog still has each one.
 
 The requests go out one at a time from the control loop, after a step's command, never
 blocking it: COMMAND_ACK names the command, not the message, so a second request waits for
-the first's answer (retried every RETRY_S). A refusal leaves that rate as it was (DENIED: that
+the first's answer (retried every RETRY_S). An answer to a request sent more than once holds
+the next request for RETRY_S: the answer to the other send, when it comes, then finds none
+outstanding and is not taken for the next one's. A refusal leaves that rate as it was (DENIED: that
 one; UNSUPPORTED, the command not done at all: the rest are not asked), and a vehicle silent
 for the ack timeout is not asked for the rest. A restarted vehicle
 has its defaults back: asked again (`reset`). At the run's end each rate changed is given back
@@ -74,6 +76,7 @@ class StreamTrim:
     _todo: list[int] | None = None  # None: not judged yet
     _first_us: int | None = None
     _sent_at: float | None = None  # wall s the current request was first sent
+    _sends: int = 0  # of the current request
     _next_send: float = 0.0
     _restoring: list[str] = field(default_factory=list)  # restores sent, their answers awaited in order
 
@@ -100,12 +103,14 @@ class StreamTrim:
             self._todo, self.active = [], False  # a vehicle that does not answer is not asked again
             return None
         self._next_send = now + RETRY_S
+        self._sends += 1
         interval_us = 1e6 / UNREAD_HZ
         return m.CommandLong(m.MAV_CMD_SET_MESSAGE_INTERVAL, (self._todo[0], interval_us, 0, 0, 0, 0, 0),
                              *target)
 
-    def acked(self, ack: m.CommandAck) -> str | None:
-        """A COMMAND_ACK: the current request's answer, said as a line (None: not ours)."""
+    def acked(self, ack: m.CommandAck, now: float) -> str | None:
+        """A COMMAND_ACK heard at `now`: the current request's answer, said as a line (None: not
+        ours)."""
         if ack.command != m.MAV_CMD_SET_MESSAGE_INTERVAL or ack.result == m.MAV_RESULT_IN_PROGRESS:
             return None  # IN_PROGRESS: its final ACK is the answer
         if self._restoring:
@@ -116,7 +121,9 @@ class StreamTrim:
         msg_id = self._todo.pop(0)
         result = RESULTS.get(ack.result, f"result {ack.result}")
         self.results[NAMES[msg_id]] = result
-        self._sent_at, self._next_send = None, 0.0
+        # sent again, the request may have a second answer coming: the next waits it out
+        self._sent_at, self._next_send = None, now + RETRY_S if self._sends > 1 else 0.0
+        self._sends = 0
         if ack.result == m.MAV_RESULT_UNSUPPORTED:
             self._todo = []  # the vehicle does not do the command: the rest would be refused alike
         self.active = bool(self._todo)
@@ -135,5 +142,6 @@ class StreamTrim:
     def reset(self) -> None:
         """The vehicle restarted: its streams are its defaults again."""
         self._todo, self._first_us, self._sent_at, self._next_send = None, None, None, 0.0
+        self._sends = 0
         self._restoring = []
         self.active = self.enabled
