@@ -176,7 +176,10 @@ def test_vehicle_failsafe_within_timeout_plus_one_step_and_recovery(tmp_path, pa
     (latency,) = v["failsafe_latency_s"]
     step = v["step_wall_s"]
     msgs = tlog_messages(tmp_path / "vehicle.tlog")
-    heard = [x._timestamp for x in msgs if x.get_srcComponent() == 191]
+    # what keeps the generic flavor's controller link alive: its heartbeats and obeyed commands
+    # (plant_sim.firmware.failsafe), not a request such as SET_MESSAGE_INTERVAL sent after a step
+    heard = [x._timestamp for x in msgs if x.get_srcComponent() == 191
+             and x.get_type() in ("HEARTBEAT", "SET_ACTUATOR_CONTROL_TARGET")]
     fs = next(x._timestamp for x in msgs if x.get_type() == "STATUSTEXT" and "failsafe:" in x.text)
     silence = fs - max(t for t in heard if t < fs)
     print(f"\nvehicle failsafe: {latency * 1e3:.2f} ms after the controller's last word (vehicle clock), "
