@@ -5,6 +5,7 @@ stalled peer and from a vehicle restart."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import signal
 
@@ -15,8 +16,9 @@ from autopilot.study import cosim
 from link.program.clock import SimClock
 from link.wire.faults import FaultError, FaultSpec, FaultyTransport
 from tests.harness import wait_until
-from tests.procs import LineWatcher, one_line_error, run
+from tests.procs import LineWatcher, free_port, one_line_error, reap, run, start
 from tests.recordings import tlog_messages
+from tests.relay import Relay
 
 STEP_S = 1e-3  # one control period of wall time at speed 1 (dt = 1 ms)
 # The latency bounds "timeout + one step" are exact on the simulated clock (tests/test_timing.py).
@@ -138,6 +140,47 @@ def test_realtime_tracking_under_10_percent_loss_and_20_ms_jitter(tmp_path):
     assert e_y["rms"] < 0.03 and e_y["peak"] < 0.1, s
     assert e_psi["rms"] < 0.03 and e_psi["peak"] < 0.1, s
     assert s["vehicle"]["failsafes"] == 0 and s["vehicle"]["nonfinite_state_values"] == 0
+
+
+def _disarm(msg) -> bool:
+    return msg.get_type() == "COMMAND_LONG" and msg.command == 400 and msg.param1 == 0.0
+
+
+@pytest.mark.slow
+def test_a_lost_disarm_does_not_starve_the_armed_vehicle_into_its_failsafe(tmp_path):
+    """The run's disarm lost on the wire: the autopilot retries it after ARM_RETRY_S (0.5 s), the
+    generic flavor's failsafe timeout; meanwhile it repeats its last rudder command, so the
+    vehicle's failsafe does not fire, and the rudders stay where the last step put them."""
+    first = []
+    relay = Relay(free_port(), drop=lambda msg: _disarm(msg) and not first and not first.append(msg))
+    with relay:
+        procs = [start("autopilot", "--connect", f"udpin:127.0.0.1:{relay.to_autopilot[1]}",
+                       "--run-dir", str(tmp_path / "ap"), "--duration", "2", "--dt", "0.01"),
+                 start("plant_sim", "--connect", f"udpout:127.0.0.1:{relay.port}", "--mode", "realtime",
+                       "--dt", "0.01", "--until-disarmed", "--summary", str(tmp_path / "vehicle.json"))]
+        try:
+            codes = [proc.wait(timeout=90) for proc in procs]
+        finally:
+            reap(*procs)
+    assert codes == [0, 0], [proc.stderr.read() for proc in procs]
+    v = json.loads((tmp_path / "vehicle.json").read_text())
+    (dropped_at, _), = [(t, msg) for t, msg in relay.dropped if _disarm(msg)]
+    retried_at = next(t for t, msg in relay.passed if _disarm(msg))
+    between = [(t, msg) for t, msg in relay.passed
+               if msg.get_type() == "SET_ACTUATOR_CONTROL_TARGET" and t < retried_at]
+    last_step = [msg for t, msg in between if t < dropped_at][-1]
+    repeats = [(t, msg) for t, msg in between if t > dropped_at]
+    heard = [dropped_at] + [t for t, _ in repeats] + [retried_at]
+    gap = max(b - a for a, b in itertools.pairwise(heard))
+    print(f"\ndisarm lost: retried {retried_at - dropped_at:.3f} s later; {len(repeats)} repeats of the last "
+          f"command between, the longest silence {gap * 1e3:.1f} ms; vehicle failsafes {v['failsafes']} "
+          f"(timeout {v['failsafe_timeout_s']} s)")
+    assert retried_at - dropped_at >= 0.5 - 0.01  # ARM_RETRY_S: the wait the repeats cover
+    assert v["failsafes"] == 0
+    same = [msg.time_usec == last_step.time_usec and list(msg.controls) == list(last_step.controls)
+            for _, msg in repeats]
+    assert same and all(same)
+    assert gap < v["failsafe_timeout_s"]
 
 
 @pytest.mark.slow

@@ -109,6 +109,7 @@ class ControlLoop:
         if core.navigator is not None:
             self.recorder.route(core.navigator)
         self._last_command: tuple[m.Message, ...] | None = None  # the last step's, per the profile
+        self._rudders_sent: tuple[m.Message, ...] = ()  # the last rudder command, step's or neutral
         self._deferred: tuple[Poll, float] | None = None  # a state received while arming
         self.t = 0.0  # run time of the last state controlled on
         self.interruptions = Interruptions()
@@ -169,7 +170,7 @@ class ControlLoop:
             self.supervisor.released()
             self.authority.released()
         self._counting = True
-        accepted = self.session.arm(arm)
+        accepted = self.session.arm(arm, keepalive=None if arm else self._repeat_rudders)
         if arm and accepted:
             self.supervisor.armed(self.clock.now())
         return accepted
@@ -267,7 +268,7 @@ class ControlLoop:
         self.timebase.restart(poll.newest.stamp_us)
         self.intake.last_us = -1
         self.intake.candidate = None
-        self._last_command = None
+        self._last_command, self._rudders_sent = None, ()
         self.core.resync(self.timebase.period / self.T)
         self.streams.reset()  # its streams are its defaults again
         self.supervisor.disarmed_at = None  # a rebooted vehicle is disarmed: the restart explains it
@@ -340,8 +341,17 @@ class ControlLoop:
             self.link.send(request)
 
     def _send_all(self, messages: tuple[m.Message, ...]) -> None:
+        self._rudders_sent = messages
         for msg in messages:
             self.link.send(msg)
+
+    def _repeat_rudders(self) -> None:
+        """The rudder command last sent, again, while the disarm is awaited: an armed vehicle
+        whose disarm was lost otherwise hears nothing for ARM_RETRY_S, the generic flavor's
+        failsafe timeout. The same stamp and values: the rudders stay where they are, a
+        lockstep vehicle ignores it (an answered step), a real-time one is fed by it."""
+        if self._rudders_sent:
+            self._send_all(self._rudders_sent)
 
     def _send_neutral(self) -> None:
         """Neutral rudders, stamped with the last state controlled on (the profile's messages)."""

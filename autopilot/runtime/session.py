@@ -24,6 +24,9 @@ log = logging.getLogger(__name__)
 
 VEHICLE_TYPES = {m.MAV_TYPE_SUBMARINE, 10, 11, 1, 2}  # submarine, ground rover, boat, fixed wing, quad
 ARM_RETRY_S = 0.5  # wall s between arm commands until acknowledged
+# wall s between keep-alives while a command waits: well inside the shortest failsafe timeout a
+# vehicle here has (the generic flavor's 0.5 s, equal to ARM_RETRY_S) and PX4's 2 Hz offboard minimum
+KEEPALIVE_S = 0.1
 
 
 class Session:
@@ -69,11 +72,15 @@ class Session:
         self._acks[ack.command] = ack.result
 
     def command(self, cmd: m.CommandLong, retry_rejected: bool = False,
-                before: Callable[[], None] | None = None) -> int | None:
+                before: Callable[[], None] | None = None,
+                keepalive: Callable[[], None] | None = None) -> int | None:
         """`cmd` every ARM_RETRY_S (after `before()`) until a COMMAND_ACK answers it (one saying
         TEMPORARILY_REJECTED is retried if `retry_rejected`) or ack_timeout passes; the last
-        result (None: no answer)."""
+        result (None: no answer). `keepalive()` every KEEPALIVE_S meanwhile, from the first
+        send on: what feeds an armed vehicle's failsafe while its answer is awaited."""
         deadline = self.clock.now() + self.cfg.ack_timeout
+        beat = Periodic(KEEPALIVE_S)
+        beat.due(self.clock.now())  # the command itself is the first word
         while self.clock.now() < deadline:
             if before is not None:
                 before()
@@ -81,6 +88,8 @@ class Session:
             self.link.send(cmd)
             retry = self.clock.now() + ARM_RETRY_S
             while (now := self.clock.now()) < min(retry, deadline):
+                if keepalive is not None and beat.due(now):
+                    keepalive()
                 self.pump(self.link.receive(min(0.05, min(retry, deadline) - now)))
                 result = self._acks.get(cmd.command)
                 rejected = result == m.MAV_RESULT_TEMPORARILY_REJECTED
@@ -88,12 +97,12 @@ class Session:
                     return result
         return self._acks.get(cmd.command)
 
-    def arm(self, arm: bool) -> bool:
+    def arm(self, arm: bool, keepalive: Callable[[], None] | None = None) -> bool:
         """MAV_CMD_COMPONENT_ARM_DISARM, retried until acknowledged or ack_timeout."""
         assert self.vehicle is not None
         cmd = m.CommandLong(m.MAV_CMD_COMPONENT_ARM_DISARM, (1.0 if arm else 0.0, 0, 0, 0, 0, 0, 0),
                             *self.vehicle)
-        return self.command(cmd) == m.MAV_RESULT_ACCEPTED
+        return self.command(cmd, keepalive=keepalive) == m.MAV_RESULT_ACCEPTED
 
     def engage(self, send_neutral: Callable[[], None]) -> str | None:
         """The mode in which the vehicle applies this profile's commands, if its autopilot has
