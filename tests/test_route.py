@@ -22,7 +22,7 @@ from autopilot.controllers.base import Measurement
 from autopilot.guidance import manoeuvre as mv
 from autopilot.guidance import route as rt
 from autopilot.guidance.turning import steady_turn
-from autopilot.study.cosim import run, tables_for
+from autopilot.study.cosim import CoSimulation, run, tables_for
 from link.config.options import OptionError
 from link.description.coefficients import PAPER
 from tests import procs
@@ -207,6 +207,24 @@ def test_a_turn_back_in_real_time(tmp_path):
     r = s["route"]
     assert r["complete"] and r["reached"] >= 3 and max(r["nearest"][1:]) < 0.5
     assert max(r["overshoot"].values()) <= 0.2 and r["saturated_on_legs_s"] == 0.0
+
+
+@pytest.mark.parametrize("prepared", [False, True])
+def test_a_prepared_navigator_builds_no_turn_table_in_its_first_step(prepared):
+    """The live loop prepares the navigator before arming (ControlLoop.run): the turn tables,
+    most of the start's plan, are then not built in the first step, the vehicle armed."""
+    tables = tables_for(None, dt=0.01, rudders=REALISTIC, plant={"y0": 20.0, "psi0": 180.0},
+                        run={"reference": "line"})
+    sim = CoSimulation(tables)
+    mv.turn_table.cache_clear()
+    if prepared:
+        sim.core.navigator.prepare()
+    before = mv.turn_table.cache_info()
+    sim.step()  # the start: a manoeuvre onto the line, planned on the tables
+    after = mv.turn_table.cache_info()
+    looked_up = (after.hits + after.misses) - (before.hits + before.misses)
+    assert sim.core.navigator.manoeuvre is not None and looked_up >= 2  # the pilot's and the quick one's
+    assert (after.misses - before.misses == 0) is prepared
 
 
 def test_a_settled_turn_of_the_table_stays_where_it_settled():

@@ -105,6 +105,13 @@ class Navigator:
         self.alpha = (0.0, 0.0)  # rad: the law's last command (stern, bow), what a capture starts from
         self.done = False
 
+    def prepare(self) -> None:
+        """The planning pilot's turn tables, built now rather than by the first plan: some 0.13-0.15
+        s of the 0.17-0.20 s the start's plan takes (four starts' draws, quiet machine), which
+        a real-time loop would otherwise spend in its first step, the vehicle armed and drifting."""
+        mv.turn_table(self.pilot)
+        mv.turn_table(self.pilot.quick)
+
     # -- the route's geometry, once ------------------------------------------------------------
 
     def _next(self, k: int) -> int | None:

@@ -426,6 +426,8 @@ class ControlLoop:
             self._remap_mission(*self.geodetic)
         if self.cfg.preflight:
             preflight.check(self.session)  # a state, fast enough: else no arming
+        if self.core.navigator is not None:
+            self.core.navigator.prepare()  # disarmed: no step waits on it
         if not self.set_armed(True):
             raise ControlLostError("the vehicle did not accept the arm command")
         self.recorder.event(self.t, "armed")
