@@ -128,7 +128,11 @@ class Flight:
 
     def __init__(self, pilot: Pilot, current: tuple[float, float], ops: Arith = FLOATS) -> None:
         self.pilot, self.current, self.ops = pilot, current, ops
-        self.phi, self.gamma = pilot.step_matrices()
+        phi, gamma = pilot.step_matrices()
+        # Python floats: numpy scalars would make every product of a step a numpy scalar, at
+        # several times a float's cost (the same IEEE doubles either way)
+        self.phi: tuple[tuple[float, ...], ...] = tuple(tuple(row) for row in phi.tolist())
+        self.gamma: tuple[float, ...] = tuple(gamma.tolist())
         (self.a11, self.a12), (self.a21, self.a22) = (pilot.plant.A() * pilot.u).tolist()
         self.b1, self.b2 = (pilot.plant.B() @ np.array(pilot.e) * pilot.u * pilot.u).tolist()
 
@@ -146,11 +150,12 @@ class Flight:
 
     def step(self, s, x, y, a):
         """([v, r, psi], x, y) one GRID later with the level a held."""
-        p, g = self.phi, self.gamma
+        (p00, p01, p02), (p10, p11, p12), (p20, p21, p22) = self.phi
+        g0, g1, g2 = self.gamma
         v, r, psi = s
-        nxt = (p[0, 0] * v + p[0, 1] * r + p[0, 2] * psi + g[0] * a,
-               p[1, 0] * v + p[1, 1] * r + p[1, 2] * psi + g[1] * a,
-               p[2, 0] * v + p[2, 1] * r + p[2, 2] * psi + g[2] * a)
+        nxt = (p00 * v + p01 * r + p02 * psi + g0 * a,
+               p10 * v + p11 * r + p12 * psi + g1 * a,
+               p20 * v + p21 * r + p22 * psi + g2 * a)
         xd0, yd0, xa0, ya0 = self.rates(v, r, psi, a)
         xd1, yd1, xa1, ya1 = self.rates(*nxt, a)
         h = GRID
