@@ -522,12 +522,26 @@ def turn_back(start: Start, line: Line, pilot: Pilot, amp_max: float,
     if c_lo > 0.0:
         return None
     best = min(((abs(c_hi), wide, hi), (abs(c_lo), tight, lo)), key=lambda b: b[0])
+    # The turn's diameter goes nearly as 1 / level, so the landing is nearly linear in it: false
+    # position there (Illinois) takes fewer flights than halving the interval, each some 20 ms
+    # inside a control step when a re-plan asks for a turn back.
+    kept = 0.0  # the end kept by the last try: > 0 the high, < 0 the low
     for _ in range(TURN_BACK_TRIES):
         if best[0] < LANDED:
             break
-        mid = 0.5 * (lo + hi)
+        if c_hi > c_lo:
+            mid = 1.0 / (1.0 / lo + (1.0 / hi - 1.0 / lo) * c_lo / (c_lo - c_hi))
+        else:
+            mid = 0.5 * (lo + hi)
         tr, c = landing(mid)
-        lo, hi = (lo, mid) if c > 0.0 else (mid, hi)  # > 0: too tight at mid; the level lies below
+        if c > 0.0:  # too tight at mid: the level lies below
+            hi, c_hi = mid, c
+            c_lo = 0.5 * c_lo if kept < 0.0 else c_lo
+            kept = -1.0
+        else:
+            lo, c_lo = mid, c
+            c_hi = 0.5 * c_hi if kept > 0.0 else c_hi
+            kept = 1.0
         best = min(best, (abs(c), tr, mid), key=lambda b: b[0])
     return Manoeuvre(best[1], line, final, Plan(turn, math.nan, turn, best[2], single=True))
 
