@@ -23,6 +23,7 @@ from autopilot.recording.rerun_stream import Telemetry
 from autopilot.runtime.actuation import Actuation
 from autopilot.runtime.intake import RESTART_STATES
 from autopilot.runtime.loop import ControlLoop, LoopConfig
+from autopilot.runtime.session import ARM_RETRY_S, KEEPALIVE_S
 from autopilot.runtime.supervisor import DISARM_SETTLE_S, NEUTRAL_PERIOD_S
 from link.description.coefficients import PAPER
 from link.program.clock import SimClock
@@ -295,6 +296,43 @@ def test_autopilot_holds_neutral_after_hold_timeout_and_resumes():
     commands = [c for _, c in sent] + [c for _, c in veh.link.sent_of(m.CommandLong)]
     assert {(c.target_system, c.target_component) for c in commands} == {(7, 1)}
     assert loop.core.steps == 3000 - 500  # run time 0..2.999 less the 0.5 s without states
+
+
+class LosesTheFirstDisarm(ScriptedVehicle):
+    """A vehicle whose link loses the autopilot's first disarm: it stays armed, unanswered."""
+
+    def __init__(self, clock: SimClock) -> None:
+        self.lost: list[float] = []
+        super().__init__(clock)
+
+    def on_send(self, msg: m.Message | None, now: float) -> None:
+        disarm = type(msg) is m.CommandLong and msg.command == ARM and msg.params[0] == 0.0
+        if disarm and not self.lost:
+            self.lost.append(now)
+            return
+        super().on_send(msg, now)
+
+
+def test_a_lost_disarm_is_covered_by_the_last_command_repeated_until_its_retry():
+    """While the run's disarm waits for its answer, the last rudder command goes again every
+    KEEPALIVE_S, the same stamp and values (what feeds the vehicle's failsafe: the generic
+    flavor's 0.5 s is ARM_RETRY_S); none once the retry is answered."""
+    clock = SimClock()
+    veh = LosesTheFirstDisarm(clock)
+    veh.stream(0.001, 0.6, 0.001)
+    loop = control_loop(clock, veh.link, duration=0.5)
+    loop.run()
+    disarms = [t for t, c in veh.link.sent_of(m.CommandLong) if c.command == ARM and c.params[0] == 0.0]
+    assert veh.lost == disarms[:1] and len(disarms) == 2
+    assert disarms[1] - disarms[0] == pytest.approx(ARM_RETRY_S, abs=EPS)
+    sent = targets(veh.link)
+    _, last = max(((t, c) for t, c in sent if t < disarms[0]), key=lambda x: x[0])
+    repeats = [(t, c) for t, c in sent if t > disarms[0]]
+    gaps = np.diff([disarms[0], *(t for t, _ in repeats)])
+    # on the beat's phase from the first send (the wait never sleeps past a beat), the last at the retry
+    assert len(repeats) == 5 and np.all(np.abs(gaps - KEEPALIVE_S) <= EPS)
+    assert all(c.time_usec == last.time_usec and c.controls == last.controls for _, c in repeats)
+    assert not veh.armed
 
 
 @pytest.mark.parametrize("period, steps", [(0.02, 250), (0.1, 50)])

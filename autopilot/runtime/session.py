@@ -88,13 +88,18 @@ class Session:
             self.link.send(cmd)
             retry = self.clock.now() + ARM_RETRY_S
             while (now := self.clock.now()) < min(retry, deadline):
-                if keepalive is not None and beat.due(now):
-                    keepalive()
-                self.pump(self.link.receive(min(0.05, min(retry, deadline) - now)))
+                wait = min(0.05, min(retry, deadline) - now)
+                if keepalive is not None:
+                    wait = max(min(wait, beat.next - now), 0.0)
+                self.pump(self.link.receive(wait))
                 result = self._acks.get(cmd.command)
                 rejected = result == m.MAV_RESULT_TEMPORARILY_REJECTED
                 if result is not None and not (retry_rejected and rejected):
                     return result
+                # after a receive that found no answer: an answer waiting unread (this process
+                # descheduled) is read first, not overtaken by a keep-alive the vehicle then refuses
+                if keepalive is not None and beat.due(self.clock.now()):
+                    keepalive()
         return self._acks.get(cmd.command)
 
     def arm(self, arm: bool, keepalive: Callable[[], None] | None = None) -> bool:

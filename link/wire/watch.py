@@ -13,6 +13,11 @@ class Periodic:
         self.period = period
         self._next = -math.inf
 
+    @property
+    def next(self) -> float:
+        """When it is next due (-inf before the first)."""
+        return self._next
+
     def due(self, now: float) -> bool:
         if now < self._next:
             return False
