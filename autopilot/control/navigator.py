@@ -106,9 +106,9 @@ class Navigator:
         self.done = False
 
     def prepare(self) -> None:
-        """The planning pilot's turn tables, built now rather than by the first plan: some 0.13-0.15
-        s of the 0.17-0.20 s the start's plan takes (four starts' draws, quiet machine), which
-        a real-time loop would otherwise spend in its first step, the vehicle armed and drifting."""
+        """The planning pilot's turn tables, built now rather than by the first plan: they are
+        most of the start's plan, which a real-time loop would otherwise spend in its first
+        step, the vehicle armed and drifting (docs/testing.md, stalls.py)."""
         mv.turn_table(self.pilot)
         mv.turn_table(self.pilot.quick)
 
